@@ -1,0 +1,367 @@
+"""Layout generators, reproducible by seed.
+
+- :func:`matrix`: no grains (the matrix-only bar, sigma0 of D_TRS).
+- :func:`uniform`: the most even spread of one size (the paper's D1): a
+  staggered lattice, adjacent rows shifted by half a pitch, the number of
+  rows chosen to maximise the smallest centre-to-centre distance.
+- :func:`random`: non-overlapping grains placed by random sequential
+  addition (RSA) for a target concentration or count, with uniformly random
+  rotations; a clear :class:`PackingError` when the target cannot be packed.
+- :func:`rows`: aligned rows as in the paper's Fig. 11 (number of rows,
+  vertical and horizontal pitch, edge distance).
+- :func:`mixed`: several sizes by count (Table 6), RSA, largest first.
+- :func:`from_csv`: explicit grains from a file.
+- :func:`grit`: one exposed grain in a matrix block, for the single-grit shear test.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import LayoutError, PackingError
+from .geometry import hexagon_vertices, polygon_gaps, surface_gaps
+from .grain import Grain
+from .layout import (
+    DEFAULT_GRAIN_GAP_MM,
+    DEFAULT_SURFACE_GAP_MM,
+    Layout,
+    concentration_to_area_fraction,
+    grain_count_for_concentration,
+)
+from .specimen import Specimen
+
+
+def _resolve_count(count, conc_pct, size_um, specimen, who: str) -> int:
+    if (count is None) == (conc_pct is None):
+        raise LayoutError(f"{who}: give exactly one of count and conc_pct (got count={count!r}, conc_pct={conc_pct!r})")
+    if count is not None:
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
+            raise LayoutError(f"{who}: count = {count!r}: must be an integer >= 0")
+        return int(count)
+    if not isinstance(conc_pct, (int, float)) or not math.isfinite(conc_pct) or conc_pct < 0:
+        raise LayoutError(f"{who}: conc_pct = {conc_pct!r}: must be a number >= 0 (100 % = 25 vol %)")
+    if concentration_to_area_fraction(conc_pct) >= 1.0:
+        raise PackingError(f"{who}: conc_pct = {conc_pct}: means an area fraction >= 1; allowed < 400 %")
+    return grain_count_for_concentration(conc_pct, size_um, specimen)
+
+
+def _check_size(size_um, who: str) -> float:
+    if isinstance(size_um, bool) or not isinstance(size_um, (int, float)) or not math.isfinite(size_um) or size_um <= 0:
+        raise LayoutError(f"{who}: size_um = {size_um!r}: must be a number > 0 (across flats, um)")
+    return float(size_um)
+
+
+def matrix(specimen: Specimen | None = None, **layout_kw) -> Layout:
+    """The matrix-only specimen."""
+    return Layout(specimen=specimen or Specimen(), grains=(), **layout_kw)
+
+
+# --------------------------------------------------------------------- uniform
+def _staggered_centres(count: int, n_rows: int, specimen: Specimen) -> np.ndarray:
+    per_row = [count // n_rows + (1 if r < count % n_rows else 0) for r in range(n_rows)]
+    dy = specimen.height_mm / n_rows
+    pts = []
+    for r, m in enumerate(per_row):
+        if m == 0:
+            continue
+        px = specimen.length_mm / m
+        shift = -0.25 if r % 2 == 0 else 0.25
+        x = (np.arange(m) + 0.5 + shift) * px
+        pts.append(np.column_stack((x, np.full(m, (r + 0.5) * dy))))
+    return np.vstack(pts)
+
+
+def uniform(
+    count: int | None = None,
+    conc_pct: float | None = None,
+    size_um: float = 550.0,
+    angle_deg: float = 0.0,
+    specimen: Specimen | None = None,
+    surface_gap_mm: float = DEFAULT_SURFACE_GAP_MM,
+    grain_gap_mm: float = DEFAULT_GRAIN_GAP_MM,
+    **layout_kw,
+) -> Layout:
+    """Even spread: a staggered lattice with the number of rows that maximises the
+    smallest nearest-neighbour distance among the lattices that fit."""
+    specimen = specimen or Specimen()
+    size_um = _check_size(size_um, "uniform")
+    n = _resolve_count(count, conc_pct, size_um, specimen, "uniform")
+    if n == 0:
+        return Layout(specimen, (), surface_gap_mm, grain_gap_mm, **layout_kw)
+    best, best_nn = None, -1.0
+    for n_rows in range(1, n + 1):
+        if specimen.height_mm / n_rows < size_um * 1e-3:
+            break
+        centres = _staggered_centres(n, n_rows, specimen)
+        nn = cKDTree(centres).query(centres, k=2)[0][:, 1].min() if n > 1 else math.inf
+        if nn <= best_nn:
+            continue
+        grains = tuple(Grain(float(x), float(y), size_um, angle_deg) for x, y in centres)
+        try:
+            layout = Layout(specimen, grains, surface_gap_mm, grain_gap_mm, **layout_kw)
+        except LayoutError:
+            continue
+        best, best_nn = layout, nn
+    if best is None:
+        raise PackingError(
+            f"uniform: {n} grains of {size_um:g} um do not fit a staggered lattice in "
+            f"{specimen.length_mm} x {specimen.height_mm} mm with surface_gap_mm={surface_gap_mm}, "
+            f"grain_gap_mm={grain_gap_mm}; lower count/conc_pct or use random"
+        )
+    return best
+
+
+# ---------------------------------------------------------------------- random
+def _rsa(
+    sizes_um: list[float],
+    rng: np.random.Generator,
+    specimen: Specimen,
+    surface_gap_mm: float,
+    grain_gap_mm: float,
+    angle_deg: float | None,
+    max_attempts: int,
+    who: str,
+) -> tuple[Grain, ...]:
+    """Random sequential addition, largest grains first."""
+    order = sorted(range(len(sizes_um)), key=lambda i: -sizes_um[i])
+    placed_xy = np.zeros((0, 2))
+    placed_r = np.zeros(0)
+    placed_v = np.zeros((0, 6, 2))
+    placed: list[Grain] = []
+    batch = 64
+    L, H = specimen.length_mm, specimen.height_mm
+    for k, idx in enumerate(order):
+        size = sizes_um[idx]
+        d = size * 1e-3
+        R = d / math.sqrt(3.0)
+        lo = d / 2.0 + surface_gap_mm  # inradius: the closest any rotation can be to a face
+        if 2 * lo >= min(L, H):
+            raise PackingError(f"{who}: a {size:g} um grain with surface_gap_mm={surface_gap_mm} does not fit "
+                               f"in {L} x {H} mm")
+        ok_grain = None
+        for _ in range(max(1, max_attempts // batch)):
+            xs = rng.uniform(lo, L - lo, batch)
+            ys = rng.uniform(lo, H - lo, batch)
+            ang = rng.uniform(0.0, 60.0, batch) if angle_deg is None else np.full(batch, float(angle_deg))
+            cand_v = hexagon_vertices(xs, ys, np.full(batch, d), ang)
+            valid = surface_gaps(cand_v, L, H) >= surface_gap_mm
+            if placed_r.size and valid.any():
+                dist = np.linalg.norm(np.stack((xs, ys), 1)[:, None, :] - placed_xy[None, :, :], axis=2)
+                ci, pj = np.nonzero(dist < R + placed_r[None, :] + grain_gap_mm)
+                keep = valid[ci]
+                ci, pj = ci[keep], pj[keep]
+                if ci.size:
+                    gaps = polygon_gaps(cand_v[ci], placed_v[pj])
+                    bad = ci[gaps < grain_gap_mm]
+                    valid[bad] = False
+            hits = np.flatnonzero(valid)
+            if hits.size:
+                h = int(hits[0])
+                ok_grain = Grain(float(xs[h]), float(ys[h]), size, float(ang[h]))
+                placed_xy = np.vstack((placed_xy, [[xs[h], ys[h]]]))
+                placed_r = np.append(placed_r, R)
+                placed_v = np.concatenate((placed_v, cand_v[h : h + 1]))
+                break
+        if ok_grain is None:
+            frac = sum(math.sqrt(3) / 2 * (s * 1e-3) ** 2 for s in sizes_um) / specimen.area_mm2
+            raise PackingError(
+                f"{who}: placed {k} of {len(sizes_um)} grains ({frac * 400:.1f} % concentration asked, "
+                f"area fraction {frac:.3f}); no room for a {size:g} um grain after {max_attempts} random tries. "
+                f"Random sequential addition jams well below a full tiling: lower the count or conc_pct, "
+                f"reduce grain_gap_mm (now {grain_gap_mm}), or use uniform/rows"
+            )
+        placed.append((idx, ok_grain))
+    placed.sort(key=lambda t: t[0])
+    return tuple(g for _, g in placed)
+
+
+def random(
+    count: int | None = None,
+    conc_pct: float | None = None,
+    size_um: float = 550.0,
+    seed: int = 0,
+    angle_deg: float | None = None,
+    specimen: Specimen | None = None,
+    surface_gap_mm: float = DEFAULT_SURFACE_GAP_MM,
+    grain_gap_mm: float = DEFAULT_GRAIN_GAP_MM,
+    max_attempts: int = 4096,
+    **layout_kw,
+) -> Layout:
+    """Random non-overlapping grains of one size; rotations uniform in [0, 60) deg
+    unless angle_deg fixes them."""
+    specimen = specimen or Specimen()
+    size_um = _check_size(size_um, "random")
+    n = _resolve_count(count, conc_pct, size_um, specimen, "random")
+    rng = np.random.default_rng(seed)
+    grains = _rsa([size_um] * n, rng, specimen, surface_gap_mm, grain_gap_mm, angle_deg, max_attempts, "random")
+    return Layout(specimen, grains, surface_gap_mm, grain_gap_mm, **layout_kw)
+
+
+def mixed(
+    counts: dict[float, int],
+    seed: int = 0,
+    angle_deg: float | None = None,
+    specimen: Specimen | None = None,
+    surface_gap_mm: float = DEFAULT_SURFACE_GAP_MM,
+    grain_gap_mm: float = DEFAULT_GRAIN_GAP_MM,
+    max_attempts: int = 4096,
+    **layout_kw,
+) -> Layout:
+    """Several sizes by count, {size_um: count}, placed at random (largest first)."""
+    specimen = specimen or Specimen()
+    if not counts:
+        raise LayoutError("mix: give at least one size_um=count pair, e.g. mix:550=29,380=31")
+    sizes: list[float] = []
+    for size, n in counts.items():
+        _check_size(size, "mix")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise LayoutError(f"mix: count for {size:g} um = {n!r}: must be an integer >= 0")
+        sizes += [float(size)] * int(n)
+    rng = np.random.default_rng(seed)
+    grains = _rsa(sizes, rng, specimen, surface_gap_mm, grain_gap_mm, angle_deg, max_attempts, "mix")
+    return Layout(specimen, grains, surface_gap_mm, grain_gap_mm, **layout_kw)
+
+
+# ------------------------------------------------------------------------ rows
+def rows(
+    n_rows: int,
+    count: int | None = None,
+    conc_pct: float | None = None,
+    size_um: float = 550.0,
+    v_pitch_mm: float | None = None,
+    h_pitch_mm: float | None = None,
+    edge_mm: float | None = None,
+    angle_deg: float = 0.0,
+    specimen: Specimen | None = None,
+    surface_gap_mm: float = DEFAULT_SURFACE_GAP_MM,
+    grain_gap_mm: float = DEFAULT_GRAIN_GAP_MM,
+    **layout_kw,
+) -> Layout:
+    """Aligned rows (Fig. 11 of the paper).
+
+    Rows sit at y = edge + r * v_pitch from the tensile face. Defaults centre
+    the rows in the height: v_pitch = h / n_rows and edge = v_pitch / 2, which
+    gives the paper's V = 2, 1.5, 1.2, 1 mm and L = 1, 0.75, 0.6, 0.5 mm for
+    3..6 rows. Grains are shared out as evenly as possible (lower rows take the
+    remainder); each row is centred on midspan at pitch h_pitch, by default
+    length / grains-in-row (a periodic spread with half a pitch at each end).
+    """
+    specimen = specimen or Specimen()
+    size_um = _check_size(size_um, "rows")
+    if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) or n_rows < 1:
+        raise LayoutError(f"rows: n_rows = {n_rows!r}: must be an integer >= 1")
+    n = _resolve_count(count, conc_pct, size_um, specimen, "rows")
+    H = specimen.height_mm
+    if v_pitch_mm is not None and edge_mm is not None:
+        pass
+    elif v_pitch_mm is not None:
+        edge_mm = (H - (n_rows - 1) * v_pitch_mm) / 2.0
+    elif edge_mm is not None:
+        v_pitch_mm = (H - 2.0 * edge_mm) / (n_rows - 1) if n_rows > 1 else 0.0
+    else:
+        v_pitch_mm = H / n_rows
+        edge_mm = v_pitch_mm / 2.0
+    for name, value in (("v_pitch_mm", v_pitch_mm), ("edge_mm", edge_mm)):
+        if not math.isfinite(value) or value < 0:
+            raise LayoutError(f"rows: {name} = {value!r}: must be >= 0 and let {n_rows} rows fit in h = {H} mm")
+    if h_pitch_mm is not None and (not math.isfinite(h_pitch_mm) or h_pitch_mm <= 0):
+        raise LayoutError(f"rows: h_pitch_mm = {h_pitch_mm!r}: must be > 0")
+    per_row = [n // n_rows + (1 if r < n % n_rows else 0) for r in range(n_rows)]
+    grains = []
+    for r, m in enumerate(per_row):
+        pitch = h_pitch_mm if h_pitch_mm is not None else specimen.length_mm / max(m, 1)
+        y = edge_mm + r * v_pitch_mm
+        for i in range(m):
+            x = specimen.midspan_x_mm + (i - (m - 1) / 2.0) * pitch
+            grains.append(Grain(float(x), float(y), size_um, angle_deg))
+    return Layout(specimen, tuple(grains), surface_gap_mm, grain_gap_mm, **layout_kw)
+
+
+# ------------------------------------------------------------------------- CSV
+CSV_COLUMNS = ("x_mm", "y_mm", "size_um", "angle_deg")
+
+
+def read_grains_csv(path: str | Path) -> tuple[Grain, ...]:
+    """Grains from a CSV file with columns x_mm, y_mm, size_um, angle_deg.
+
+    Lines starting with # are comments. Further numeric columns become
+    per-grain properties (``Grain.props``).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise LayoutError(f"file: {str(path)!r} does not exist or is not a file")
+    with path.open(newline="") as fh:
+        lines = [(no, line) for no, line in enumerate(fh, start=1) if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise LayoutError(f"{path}: no header line; expected columns {', '.join(CSV_COLUMNS)}")
+    reader = csv.reader([line for _, line in lines])
+    header = [h.strip() for h in next(reader)]
+    missing = [c for c in CSV_COLUMNS if c not in header]
+    if missing:
+        raise LayoutError(f"{path} line {lines[0][0]}: missing column(s) {missing}; expected {list(CSV_COLUMNS)}"
+                          f" (extra numeric columns become grain properties)")
+    grains = []
+    for (no, _), row in zip(lines[1:], reader):
+        if len(row) != len(header):
+            raise LayoutError(f"{path} line {no}: {len(row)} fields, the header has {len(header)}")
+        values = {}
+        for col, text in zip(header, row):
+            try:
+                values[col] = float(text)
+            except ValueError:
+                raise LayoutError(f"{path} line {no}, column {col!r}: {text.strip()!r} is not a number") from None
+        props = {k: v for k, v in values.items() if k not in CSV_COLUMNS}
+        try:
+            grains.append(Grain(values["x_mm"], values["y_mm"], values["size_um"], values["angle_deg"], props))
+        except LayoutError as exc:
+            raise LayoutError(f"{path} line {no}: {exc}") from None
+    return tuple(grains)
+
+
+def write_grains_csv(layout: Layout, path: str | Path) -> Path:
+    """Write a layout's grains in the format :func:`read_grains_csv` reads."""
+    path = Path(path)
+    prop_keys = sorted({k for g in layout.grains for k in g.props})
+    with path.open("w", newline="") as fh:
+        fh.write(f"# dtrs grains; specimen {layout.specimen.length_mm} x {layout.specimen.height_mm} mm\n")
+        w = csv.writer(fh)
+        w.writerow(list(CSV_COLUMNS) + prop_keys)
+        for g in layout.grains:
+            w.writerow([repr(g.x_mm), repr(g.y_mm), repr(g.size_um), repr(g.angle_deg)]
+                       + [repr(g.props.get(k, float("nan"))) for k in prop_keys])
+    return path
+
+
+def from_csv(path: str | Path, specimen: Specimen | None = None,
+             surface_gap_mm: float = DEFAULT_SURFACE_GAP_MM, grain_gap_mm: float = DEFAULT_GRAIN_GAP_MM,
+             **layout_kw) -> Layout:
+    return Layout(specimen or Specimen(), read_grains_csv(path), surface_gap_mm, grain_gap_mm, **layout_kw)
+
+
+# ------------------------------------------------------------------------ grit
+#: matrix block of the single-grit shear model (mm); the span and pins of a
+#: Specimen are not used by that test.
+GRIT_BLOCK = dict(length_mm=4.0, height_mm=2.0, span_mm=3.0, pin_radius_mm=0.5)
+
+
+def grit(h_um: float, size_um: float = 550.0, angle_deg: float = 0.0, **layout_kw) -> Layout:
+    """One grain at the middle of the top face of a matrix block, exposed h_um.
+
+    Exposure H is the height of the grain's top above the bond level (the
+    block's top face). With angle 0 two flats are horizontal, so the top is
+    d/2 above the centre. The out-of-plane thickness used to turn the 2D line
+    force into a 3D force is the grain's own width d (a grain as thick as it
+    is wide); this is a modelling choice, documented in docs/cases.md.
+    """
+    size_um = _check_size(size_um, "grit")
+    if not isinstance(h_um, (int, float)) or not (0 < h_um < size_um):
+        raise LayoutError(f"grit: h_um = {h_um!r}: must be > 0 and below the grain size {size_um:g} um")
+    spec = Specimen(thickness_mm=size_um * 1e-3, **GRIT_BLOCK)
+    y = spec.height_mm + (h_um - size_um / 2.0) * 1e-3
+    g = Grain(spec.midspan_x_mm, y, size_um, angle_deg)
+    return Layout(spec, (g,), allow_surface_cut=True, **layout_kw)

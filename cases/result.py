@@ -1,0 +1,143 @@
+"""The result record both solvers return, with a JSON round trip.
+
+One record per virtual test. Field names are the same whichever solver made
+it, so ``compare`` can set a DEM and an FEM record side by side.
+
+Forces: the 2D models compute line forces (N per mm of out-of-plane
+thickness). The record stores 3D-equivalent forces, line force times
+``thickness_mm`` (12 mm for the paper's lab bars), so ``peak_force_n`` reads
+like a test machine; ``trs_mpa`` does not depend on the thickness.
+
+Stiffness: ``stiffness_n_per_mm`` is the initial slope of the 3D-equivalent
+force against the deflection named in ``stiffness_definition``:
+``"load_pin_travel"`` (travel of the loading pin, what a crosshead reads) or
+``"midspan_gauge"`` (midspan deflection of the bottom face relative to the
+supports). Both solvers must report the same definition for a comparison.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+from .errors import ResultError
+
+SCHEMA_VERSION = 1
+TESTS = ("bend", "compression", "grit_shear")
+SOLVERS = ("dem", "fem")
+RESOLUTIONS = ("coarse", "default", "fine")
+STIFFNESS_DEFINITIONS = ("load_pin_travel", "midspan_gauge")
+
+
+@dataclass
+class ResultRecord:
+    """Outcome of one virtual test; SI inside, unit-suffixed names here."""
+
+    test: str
+    solver: str
+    case: str
+    resolution: str
+    layout_hash: str
+    thickness_mm: float
+    # curve: deflection of the chosen definition (mm) and 3D-equivalent force (N)
+    deflection_mm: list[float] = field(default_factory=list)
+    force_n: list[float] = field(default_factory=list)
+    peak_force_n: float | None = None
+    trs_mpa: float | None = None
+    stiffness_n_per_mm: float | None = None
+    stiffness_definition: str | None = None
+    ucs_mpa: float | None = None
+    e_gpa: float | None = None
+    nu: float | None = None
+    critical_force_n: float | None = None
+    crack_path_mm: list[list[float]] = field(default_factory=list)
+    debonded_grains: list[int] = field(default_factory=list)
+    wall_s: float | None = None
+    seed: int | None = None
+    params_hash: str | None = None
+    params_source: str | None = None
+    versions: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+    schema_version: int = SCHEMA_VERSION
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        checks = (("test", TESTS), ("solver", SOLVERS), ("resolution", RESOLUTIONS))
+        for name, allowed in checks:
+            value = getattr(self, name)
+            if value not in allowed:
+                raise ResultError(f"ResultRecord.{name} = {value!r}: allowed {list(allowed)}")
+        if self.stiffness_definition is not None and self.stiffness_definition not in STIFFNESS_DEFINITIONS:
+            raise ResultError(
+                f"ResultRecord.stiffness_definition = {self.stiffness_definition!r}: "
+                f"allowed {list(STIFFNESS_DEFINITIONS)}"
+            )
+        if self.stiffness_n_per_mm is not None and self.stiffness_definition is None:
+            raise ResultError("ResultRecord.stiffness_definition: required when stiffness_n_per_mm is set")
+        if len(self.deflection_mm) != len(self.force_n):
+            raise ResultError(
+                f"ResultRecord: deflection_mm has {len(self.deflection_mm)} points but force_n has "
+                f"{len(self.force_n)}; they must be the same length"
+            )
+        for p in self.crack_path_mm:
+            if len(p) != 2:
+                raise ResultError(f"ResultRecord.crack_path_mm: point {p!r} must be [x_mm, y_mm]")
+        for name in ("peak_force_n", "trs_mpa", "stiffness_n_per_mm", "ucs_mpa", "e_gpa", "critical_force_n",
+                     "wall_s"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(float(value)):
+                raise ResultError(f"ResultRecord.{name} = {value!r}: must be finite or None")
+        if self.thickness_mm <= 0:
+            raise ResultError(f"ResultRecord.thickness_mm = {self.thickness_mm!r}: must be > 0")
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ResultRecord":
+        allowed = {f.name for f in fields(cls)}
+        unknown = set(data) - allowed
+        if unknown:
+            raise ResultError(f"ResultRecord: unknown field(s) {sorted(unknown)}; allowed {sorted(allowed)}")
+        version = data.get("schema_version", SCHEMA_VERSION)
+        if version != SCHEMA_VERSION:
+            raise ResultError(f"ResultRecord.schema_version = {version!r}: this dtrs reads {SCHEMA_VERSION}")
+        return cls(**data)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1, allow_nan=False)
+
+    @classmethod
+    def from_json(cls, text: str) -> "ResultRecord":
+        return cls.from_dict(json.loads(text))
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write atomically (temporary file + rename): a crash never leaves half a record."""
+        return atomic_write_text(path, self.to_json())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "ResultRecord":
+        return cls.from_json(Path(path).read_text())
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write text to path through a temporary file in the same folder and os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
