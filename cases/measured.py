@@ -1,0 +1,164 @@
+"""Measured data: one row per specimen or per case mean.
+
+CSV columns (header required, in any order; lines starting with # are comments)::
+
+    case      a catalogue name (``dtrs cases``) or a spec string; quote it
+              when it contains commas, e.g. "random:conc_pct=50,seed=3"
+    quantity  one of QUANTITIES below
+    value     the measured number, in the quantity's unit
+    std       standard deviation of the specimens; empty when not reported
+    n         number of specimens behind the value; empty when not reported
+    note      free text (source, table, caveats)
+
+A row with n = 1 and no std is one specimen; a row with n > 1 is a case
+mean. Missing scatter stays missing: the loader never invents it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from .catalogue import check_case_or_spec
+from .errors import CasesError, MeasuredDataError
+
+COLUMNS = ("case", "quantity", "value", "std", "n", "note")
+
+#: quantity -> (unit, meaning)
+QUANTITIES: dict[str, tuple[str, str]] = {
+    "trs_mpa": ("MPa", "transverse rupture strength, three-point bending, 25 mm span"),
+    "d_trs_pct": ("%", "percent reduction of TRS against the matrix alone"),
+    "e_gpa": ("GPa", "Young's modulus (the paper's Ec, from bending for the matrix)"),
+    "ucs_mpa": ("MPa", "uniaxial compressive strength"),
+    "nu": ("-", "Poisson's ratio"),
+    "critical_force_n": ("N", "single-grit shear: force at the first drop (interface debonding)"),
+    "peak_force_n": ("N", "peak force of a 3D specimen"),
+    "stiffness_n_per_mm": ("N/mm", "initial slope of force against loading-pin travel"),
+    "stiffness_as_printed": ("unit garbled", "Table 5 'Ec' of the segment, unit printed as N; not comparable as is"),
+    "count": ("-", "number of grains in the 2D model section"),
+    "concentration_pct": ("%", "diamond concentration, 100 % = 25 vol %"),
+    "l_total_mm": ("mm", "total diamond contact length as the paper reports it"),
+}
+
+
+@dataclass(frozen=True)
+class Measurement:
+    case: str
+    quantity: str
+    value: float
+    std: float | None
+    n: int | None
+    note: str
+    source: str  # file and line, for messages and reports
+
+    @property
+    def unit(self) -> str:
+        return QUANTITIES[self.quantity][0]
+
+    @property
+    def sem(self) -> float | None:
+        """Standard error of the mean, std / sqrt(n), when both are known."""
+        if self.std is None or self.n is None:
+            return None
+        return self.std / math.sqrt(self.n)
+
+
+def _parse_rows(text: str, origin: str) -> list[Measurement]:
+    lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise MeasuredDataError(f"{origin}: no header line; expected columns {', '.join(COLUMNS)}")
+    rows = list(csv.reader(io.StringIO("\n".join(line for _, line in lines))))
+    header = [h.strip() for h in rows[0]]
+    missing = [c for c in COLUMNS if c not in header]
+    extra = [c for c in header if c not in COLUMNS]
+    if missing or extra:
+        raise MeasuredDataError(
+            f"{origin} line {lines[0][0]}: header {header}: "
+            + (f"missing column(s) {missing}; " if missing else "")
+            + (f"unknown column(s) {extra}; " if extra else "")
+            + f"expected exactly {list(COLUMNS)}"
+        )
+    out = []
+    for (no, _), row in zip(lines[1:], rows[1:]):
+        where = f"{origin} line {no}"
+        if len(row) != len(header):
+            raise MeasuredDataError(f"{where}: {len(row)} fields, the header has {len(header)} "
+                                    f"(quote a spec string that contains commas)")
+        rec = {k: v.strip() for k, v in zip(header, row)}
+        try:
+            case = check_case_or_spec(rec["case"])
+        except CasesError as exc:
+            raise MeasuredDataError(f"{where}, column 'case': {exc}") from None
+        quantity = rec["quantity"]
+        if quantity not in QUANTITIES:
+            raise MeasuredDataError(f"{where}, column 'quantity': {quantity!r} is not known; "
+                                    f"allowed: {', '.join(QUANTITIES)}")
+        try:
+            value = float(rec["value"])
+        except ValueError:
+            raise MeasuredDataError(f"{where}, column 'value': {rec['value']!r} is not a number") from None
+        if not math.isfinite(value):
+            raise MeasuredDataError(f"{where}, column 'value': {rec['value']!r} must be finite")
+        std = None
+        if rec["std"]:
+            try:
+                std = float(rec["std"])
+            except ValueError:
+                raise MeasuredDataError(f"{where}, column 'std': {rec['std']!r} is not a number; "
+                                        f"leave it empty when not reported") from None
+            if not math.isfinite(std) or std < 0:
+                raise MeasuredDataError(f"{where}, column 'std': {rec['std']!r}: must be >= 0, "
+                                        f"or empty when not reported")
+        n = None
+        if rec["n"]:
+            try:
+                n = int(rec["n"])
+            except ValueError:
+                raise MeasuredDataError(f"{where}, column 'n': {rec['n']!r} is not a whole number; "
+                                        f"leave it empty when not reported") from None
+            if n < 1:
+                raise MeasuredDataError(f"{where}, column 'n': {n}: must be >= 1, or empty when not reported")
+        out.append(Measurement(case, quantity, value, std, n, rec["note"], where))
+    return out
+
+
+def load_measured(path: str | Path) -> list[Measurement]:
+    """Read and validate a measured-data CSV; errors name the line, the column and the problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise MeasuredDataError(f"measured data {str(path)!r}: no such file")
+    return _parse_rows(path.read_text(), str(path))
+
+
+def _packaged(name: str) -> list[Measurement]:
+    text = resources.files("cases").joinpath("data", name).read_text()
+    return _parse_rows(text, f"cases/data/{name}")
+
+
+def paper_lab() -> list[Measurement]:
+    """The paper's laboratory data (Tables 1, 3, 5) as shipped."""
+    return _packaged("paper_lab.csv")
+
+
+def paper_pfc2d() -> list[Measurement]:
+    """The paper's PFC2D numbers (Tables 1, 3, 5, 6, 7; counts and L_total of Sec. 4)."""
+    return _packaged("paper_pfc2d.csv")
+
+
+def lookup(rows: list[Measurement], case: str, quantity: str) -> Measurement | None:
+    for row in rows:
+        if row.case == case and row.quantity == quantity:
+            return row
+    return None
+
+
+def paper_materials() -> dict:
+    """The paper's diamond properties (Table 2) and micro-parameter starting values (Table 4)."""
+    import json
+
+    return json.loads(resources.files("cases").joinpath("data", "paper_materials.json").read_text())
