@@ -1,0 +1,78 @@
+"""The dtrs command line, driven as a user would (in-process for speed, plus one subprocess)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from compare.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cases_lists_the_catalogue(capsys):
+    code, out, _ = run(capsys, "cases")
+    assert code == 0
+    for name in ("matrix", "verify-30-40-c50", "conc-100", "size-270", "mix-S4", "dist-D4", "rows-6", "random-f"):
+        assert name in out
+    assert "concentration (4)" in out
+
+
+def test_cases_json(capsys):
+    code, out, _ = run(capsys, "cases", "--json", "--series", "concentration")
+    rows = json.loads(out)
+    assert [r["name"] for r in rows] == ["conc-25", "conc-50", "conc-75", "conc-100"]
+    assert [r["count"] for r in rows] == [43, 88, 129, 172]
+    for key in ("count", "concentration_pct", "area_fraction", "l_total_mm", "tensile_face_distance_mm"):
+        assert key in rows[0]
+
+
+def test_show_spec_json_and_plot(capsys, tmp_path):
+    png = tmp_path / "layout.png"
+    code, out, _ = run(capsys, "cases", "show", "rows:n_rows=4,size_um=550,count=90", "--json", "--plot", str(png))
+    assert code == 0
+    s = json.loads(out)
+    assert s["count"] == 90 and s["tensile_face_distance_mm"] == pytest.approx(0.75)
+    assert png.stat().st_size > 10_000
+
+
+def test_show_text(capsys):
+    code, out, _ = run(capsys, "cases", "show", "dist-D3")
+    assert code == 0 and "tensile_face_distance_mm 1.000" in out and "l_total_mm" in out
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["cases", "show", "conc-33"], "case 'conc-33': not in the catalogue"),
+    (["cases", "show", "random:count=3,sise_um=5"], "unknown key 'sise_um'"),
+    (["cases", "show", "random:conc_pct=300,size_um=550"], "placed"),
+    (["measured", "/no/such.csv"], "no such file"),
+])
+def test_bad_input_exits_nonzero_with_a_message(capsys, argv, fragment):
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert fragment in err and err.startswith("dtrs: error:")
+
+
+def test_measured_prints_the_paper_lab_data(capsys):
+    code, out, _ = run(capsys, "measured")
+    assert code == 0 and "70.5" in out and "7 rows, all valid" in out
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["cases", "--help"], ["cases", "show", "--help"],
+                                  ["measured", "--help"]])
+def test_help_on_every_subcommand(capsys, argv):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 0
+    assert "usage: dtrs" in capsys.readouterr().out
+
+
+def test_console_script_runs():
+    proc = subprocess.run([sys.executable, "-m", "compare.cli", "cases", "show", "nonsense"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "not in the catalogue" in proc.stderr
