@@ -1,0 +1,130 @@
+"""Entry points the CLI calls: ``run`` a virtual test, ``calibrate`` the parameter file.
+
+    from dem.api import run
+    rec = run(get_layout("conc-50"), test="bend", resolution="coarse", seed=0, out_dir="out/")
+
+Input is checked before any expensive work: an unknown test or resolution,
+or a parameter file missing a field, raises ``ValueError`` naming the field,
+its value and what is allowed. An unstable run raises
+:class:`dem.errors.DemInstabilityError`; it never returns a number.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from cases import Layout, ResultRecord, get_layout
+
+from . import params as P
+from .packing import check_resolution
+
+TESTS = ("bend", "compression", "grit_shear")
+GRAIN_MODELS = ("clump", "cluster")
+
+
+def _versions() -> dict:
+    import numba
+    import numpy
+    import scipy
+
+    try:
+        from importlib.metadata import version
+        dtrs = version("dtrs")
+    except Exception:
+        dtrs = "unknown"
+    return {"dtrs": dtrs, "numpy": numpy.__version__, "numba": numba.__version__, "scipy": scipy.__version__}
+
+
+def _check_inputs(layout, test, resolution, seed, params, grain_model):
+    if test not in TESTS:
+        raise ValueError(f"test = {test!r}: allowed {list(TESTS)}")
+    check_resolution(resolution)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed = {seed!r}: allowed an integer >= 0")
+    if grain_model not in GRAIN_MODELS:
+        raise ValueError(f"grain_model = {grain_model!r}: allowed {list(GRAIN_MODELS)}")
+    if isinstance(layout, str):
+        layout = get_layout(layout)
+    if not isinstance(layout, Layout):
+        raise ValueError(f"layout = {layout!r}: allowed a cases.Layout or a case name / spec string")
+    if test == "grit_shear" and (len(layout.grains) != 1 or not layout.allow_surface_cut):
+        raise ValueError(f"test = 'grit_shear' needs a grit layout (one exposed grain, e.g. 'grit-h230'); "
+                         f"got {layout.name!r} with {len(layout.grains)} grains")
+    if test == "compression" and layout.grains:
+        raise ValueError(f"test = 'compression' runs on the matrix only (layout 'matrix'); "
+                         f"got {layout.name!r} with {len(layout.grains)} grains")
+    doc, source = P.load(params, level=resolution)
+    return layout, doc["levels"][resolution], source
+
+
+def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=None, progress=True, vtk=True,
+        *, grain_model="clump", protocol=None) -> ResultRecord:
+    """Run one virtual test and return the shared :class:`cases.ResultRecord`.
+
+    layout: a Layout or a case name / spec; params: None (dem/params/default.json), a path or a dict;
+    out_dir: where result.json and the VTK series go (VTK only if ``vtk``)."""
+    from .virtual.bend import run_bend
+    from .virtual.common import make_simulation
+    from .virtual.compression import CompressionProtocol, run_compression
+    from .virtual.grit_shear import run_grit_shear
+
+    layout, level, source = _check_inputs(layout, test, resolution, seed, params, grain_model)
+    t0 = time.perf_counter()
+    frame = None
+    if out_dir is not None and vtk:
+        from .vtk import VtkSeries
+        frame = VtkSeries(out_dir, prefix=f"dem_{test}")
+    spec = layout.specimen
+    if test == "bend":
+        sim = make_simulation(layout, level, resolution, seed, grain_model)
+        out = run_bend(sim, layout, protocol, progress, frame)
+    elif test == "compression":
+        proto = protocol or CompressionProtocol()
+        sim = make_simulation(None, level, resolution, seed, grain_model, box_mm=(proto.side_mm, proto.side_mm))
+        out = run_compression(sim, proto, progress, frame)
+    else:
+        from .virtual.grit_shear import GRIT_RADIUS_SCALE
+        sim = make_simulation(layout, level, resolution, seed, grain_model, radius_scale=GRIT_RADIUS_SCALE)
+        out = run_grit_shear(sim, layout, protocol, progress, frame)
+    wall = time.perf_counter() - t0
+    if frame is not None:
+        frame.close()
+    extra = {k: v for k, v in out.items() if k not in ("deflection_mm", "force_n", "peak_force_n", "trs_mpa",
+                                                         "stiffness_n_per_mm", "crack_path_mm", "debonded_grains",
+                                                         "ucs_mpa", "e_gpa", "nu", "critical_force_n")}
+    extra.update({"energies_j_per_m": sim.energies(), "dt_s": sim.dt, "dt_crit_s": sim.dt_crit, "steps": sim.step,
+                  "model": sim.model.stats, "grain_model": grain_model, "local_damping": sim.alpha,
+                  "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads})
+    if test == "compression":
+        rec = ResultRecord(test=test, solver="dem", case=layout.name, resolution=resolution,
+                           layout_hash=layout.content_hash(), thickness_mm=spec.thickness_mm,
+                           deflection_mm=out["deflection_mm"],
+                           force_n=[f * spec.thickness_mm for f in out["force_n_per_mm"]],
+                           peak_force_n=max(out["force_n_per_mm"]) * spec.thickness_mm,
+                           ucs_mpa=out["ucs_mpa"], e_gpa=out["e_gpa"], nu=out["nu"])
+    else:
+        rec = ResultRecord(test=test, solver="dem", case=layout.name, resolution=resolution,
+                           layout_hash=layout.content_hash(), thickness_mm=spec.thickness_mm,
+                           deflection_mm=out["deflection_mm"], force_n=out["force_n"],
+                           peak_force_n=out["peak_force_n"], trs_mpa=out.get("trs_mpa"),
+                           stiffness_n_per_mm=out.get("stiffness_n_per_mm"),
+                           stiffness_definition="load_pin_travel" if out.get("stiffness_n_per_mm") is not None else None,
+                           critical_force_n=out.get("critical_force_n"),
+                           crack_path_mm=out.get("crack_path_mm", []), debonded_grains=out.get("debonded_grains", []))
+    rec.wall_s = wall
+    rec.seed = seed
+    rec.params_hash = P.params_hash(level)
+    rec.params_source = source
+    rec.versions = _versions()
+    rec.extra = extra
+    rec.validate()
+    if out_dir is not None:
+        rec.save(Path(out_dir) / "result.json")
+    return rec
+
+
+def calibrate(out_path, resolutions=("coarse",), progress=True) -> dict:
+    """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``."""
+    from .calibrate import calibrate as _calibrate
+    return _calibrate(out_path, resolutions=resolutions, progress=progress)

@@ -1,0 +1,241 @@
+"""Bond laws (Potyondy & Cundall 2004, "PC2004", 2D with unit thickness t = 1 m) and the bond kernel.
+
+Every bonded pair (A, B) carries two springs in parallel:
+
+* a **contact** (linear contact model, PC2004 Sec. 2.2.1): normal stiffness
+  k_n = E_c * 2 r_min t / (r_A + r_B) [N/m], shear k_s = k_n / (k_n/k_s),
+  optionally with a **contact bond** (PC2004 Sec. 2.2.2) that lets it carry
+  tension and shear until F_n >= sigma_cb * 2 r_min t or |F_s| >= tau_cb * 2 r_min t.
+  Without an intact contact bond it is compression-only with Coulomb slip
+  |F_s| <= mu |F_n|.
+* a **parallel bond** (PC2004 Sec. 2.2.3, Eqs. 3-8): a beam of radius
+  R = lambda * min(r_A, r_B), area A = 2 R t, second moment I = (2/3) R^3 t,
+  normal / shear stiffness per area k_n = E_pb / (r_A + r_B), k_s = k_n / (k_n/k_s);
+  increments dF_n = k_n A dU_n, dF_s = -k_s A dU_s, dM = -k_n I dtheta;
+  breaks when sigma_max = F_n / A + |M| R / I >= sigma_c (tension) or
+  tau_max = |F_s| / A >= tau_c (shear).
+
+The normal part uses the total separation gap = d - d0 with d0 the distance at
+bonding time (the packing state is stress free); the shear force and the
+moment are incremental, kept in the bond's rotating local frame, which in 2D
+is a scalar each. Sign convention: F_n > 0 is tension. The force on B is
+-F_n n + F_s t with n = (x_B - x_A)/d and t = (-n_y, n_x); torques are
+-F_s r_A - M on A and -F_s r_B + M on B, which makes the work of the pair
+exactly minus the change of its spring energy (see tests/dem/test_energy.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+# columns of the family table (dem.params.TABLE_COLUMNS)
+C_EC, C_KNKS, C_MU, C_PBE, C_PBKNKS, C_LAM, C_PBSIG, C_PBTAU, C_CBSIG, C_CBTAU = range(10)
+
+# break modes
+MODE_NONE, MODE_PB_TENSION, MODE_PB_SHEAR, MODE_CB_TENSION, MODE_CB_SHEAR = 0, 1, 2, 3, 4
+MODE_NAMES = {MODE_PB_TENSION: "pb_tension", MODE_PB_SHEAR: "pb_shear",
+              MODE_CB_TENSION: "cb_tension", MODE_CB_SHEAR: "cb_shear"}
+
+
+# ----------------------------------------------------------------- one-bond entry points
+@njit(cache=True)
+def contact_stiffness(ra, rb, e_c, kn_ks):
+    """Linear contact stiffnesses (N/m): k_n = E_c 2 r_min t / (r_A + r_B), k_s = k_n / ratio."""
+    kn = e_c * 2.0 * min(ra, rb) / (ra + rb)
+    return kn, kn / kn_ks
+
+
+@njit(cache=True)
+def parallel_bond_geometry(ra, rb, lam, e_pb, kn_ks):
+    """(area, inertia, radius, k_n, k_s) of a parallel bond, PC2004 Eqs. 3-4, 2D, t = 1 m.
+
+    area m^2, inertia m^4, radius m, stiffness per area N/m^3."""
+    rad = lam * min(ra, rb)
+    area = 2.0 * rad
+    inertia = 2.0 / 3.0 * rad**3
+    kn = e_pb / (ra + rb)
+    return area, inertia, rad, kn, kn / kn_ks
+
+
+@njit(cache=True)
+def parallel_bond_force(kn, ks, area, inertia, gap, fs_old, m_old, dus, dtheta):
+    """Parallel-bond force and moment, PC2004 Eq. 5-6 (normal as total, shear and moment incremental).
+
+    gap = d - d0 (m, > 0 opens the bond); dus relative tangential displacement
+    increment (m); dtheta relative rotation increment theta_B - theta_A (rad).
+    Returns (F_n tension > 0, F_s, M on B) in N and N m per m of thickness."""
+    fn = kn * area * gap
+    fs = fs_old - ks * area * dus
+    m = m_old - kn * inertia * dtheta
+    return fn, fs, m
+
+
+@njit(cache=True)
+def parallel_bond_stress(fn, fs, m, area, inertia, rad):
+    """Largest tensile and shear stress in the bond, PC2004 Eq. 7: (sigma_max, tau_max) in Pa."""
+    return fn / area + abs(m) * rad / inertia, abs(fs) / area
+
+
+@njit(cache=True)
+def contact_force(kn, ks, mu, gap, fs_old, dus, bonded):
+    """Linear contact (PC2004 Sec. 2.2.1) with or without a contact bond.
+
+    gap = d - d0 (m; < 0 is overlap). Bonded: a linear spring in tension and
+    shear. Unbonded: F_n = min(k_n gap, 0) (compression only) and Coulomb
+    slip |F_s| <= mu |F_n|. Returns (F_n tension > 0, F_s, slipped)."""
+    fn = kn * gap
+    fs = fs_old - ks * dus
+    slipped = False
+    if not bonded:
+        if fn > 0.0:
+            fn = 0.0
+        cap = -mu * fn
+        if abs(fs) > cap:
+            fs = math.copysign(cap, fs)
+            slipped = True
+    return fn, fs, slipped
+
+
+@njit(cache=True)
+def pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt):
+    """Unit normal n = (x_B - x_A)/d, distance d, shear and rotation increments over dt.
+
+    dus = [(v_B - v_A) . t - (w_A r_A + w_B r_B)] dt,  dtheta = (w_B - w_A) dt."""
+    dx = xb - xa
+    dy = yb - ya
+    d = math.sqrt(dx * dx + dy * dy)
+    nx = dx / d
+    ny = dy / d
+    vt = (vxb - vxa) * (-ny) + (vyb - vya) * nx - (wa * ra + wb * rb)
+    return d, nx, ny, vt * dt, (wb - wa) * dt
+
+
+# ----------------------------------------------------------------- kernel over all bonds
+@njit(cache=True, inline="always")
+def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+                brk_step, brk_mode, brk_xy, released):
+    """Update bond b's state (break what fails); return (F_x, F_y on j, torque on i, torque on j)."""
+    i = bi[b]
+    j = bj[b]
+    ra = r[i]
+    rb = r[j]
+    d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
+                                          v[j, 0], v[j, 1], w[i], w[j], ra, rb, dt)
+    gap = d - bd0[b]
+    f = bfam[b]
+    had_tension = pb_ok[b] == 1 or cb_ok[b] == 1
+    last_mode = 0
+    # contact (+ contact bond)
+    kn, ks = contact_stiffness(ra, rb, table[f, C_EC], table[f, C_KNKS])
+    bonded = cb_ok[b] == 1
+    fnc, fsc, slipped = contact_force(kn, ks, table[f, C_MU], gap, c_fs[b], dus, bonded)
+    if bonded:
+        a_cb = 2.0 * min(ra, rb)
+        if fnc >= table[f, C_CBSIG] * a_cb or abs(fsc) >= table[f, C_CBTAU] * a_cb:
+            last_mode = MODE_CB_TENSION if fnc >= table[f, C_CBSIG] * a_cb else MODE_CB_SHEAR
+            e_before = 0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks
+            cb_ok[b] = 0
+            fnc, fsc, slipped = contact_force(kn, ks, table[f, C_MU], gap, c_fs[b], dus, False)
+            released[b] += e_before - (0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks)
+    c_fs[b] = fsc
+    # parallel bond
+    fnp = 0.0
+    fsp = 0.0
+    mp = 0.0
+    if pb_ok[b] == 1:
+        area, inertia, rad, knb, ksb = parallel_bond_geometry(ra, rb, table[f, C_LAM], table[f, C_PBE],
+                                                              table[f, C_PBKNKS])
+        fnp, fsp, mp = parallel_bond_force(knb, ksb, area, inertia, gap, pb_fs[b], pb_m[b], dus, dth)
+        sig, tau = parallel_bond_stress(fnp, fsp, mp, area, inertia, rad)
+        if sig >= table[f, C_PBSIG] or tau >= table[f, C_PBTAU]:
+            last_mode = MODE_PB_TENSION if sig >= table[f, C_PBSIG] else MODE_PB_SHEAR
+            released[b] += (0.5 * fnp * fnp / (knb * area) + 0.5 * fsp * fsp / (ksb * area)
+                            + 0.5 * mp * mp / (knb * inertia))
+            pb_ok[b] = 0
+            fnp = 0.0
+            fsp = 0.0
+            mp = 0.0
+        pb_fs[b] = fsp
+        pb_m[b] = mp
+    if had_tension and pb_ok[b] == 0 and cb_ok[b] == 0:
+        brk_step[b] = step
+        brk_mode[b] = last_mode
+        brk_xy[b, 0] = x[i, 0] + nx * ra
+        brk_xy[b, 1] = x[i, 1] + ny * ra
+    fn = fnc + fnp
+    fs = fsc + fsp
+    # force on j: -F_n n + F_s t, t = (-n_y, n_x)
+    return -fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra - mp, -fs * rb + mp
+
+
+@njit(cache=True, parallel=True)
+def bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+                bforce, btorque, brk_step, brk_mode, brk_xy, released):
+    """All bonds in parallel; bforce[b] is the force on bj[b] (minus it on bi[b]),
+    btorque[b] the torques on bi[b], bj[b]. ``released[b]`` accumulates the spring
+    energy lost when a bond part breaks (J per m). Particles then :func:`gather`."""
+    for b in prange(bi.shape[0]):
+        fx, fy, ti, tj = bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt,
+                                     step, brk_step, brk_mode, brk_xy, released)
+        bforce[b, 0] = fx
+        bforce[b, 1] = fy
+        btorque[b, 0] = ti
+        btorque[b, 1] = tj
+
+
+@njit(cache=True)
+def bond_strain_energy(x, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table):
+    """Elastic energy stored in all bonds (J per m of thickness)."""
+    e = 0.0
+    for b in range(bi.shape[0]):
+        i = bi[b]
+        j = bj[b]
+        f = bfam[b]
+        d = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2)
+        gap = d - bd0[b]
+        kn, ks = contact_stiffness(r[i], r[j], table[f, C_EC], table[f, C_KNKS])
+        if cb_ok[b] == 1 or gap < 0.0:
+            e += 0.5 * kn * gap * gap
+        e += 0.5 * c_fs[b] ** 2 / ks
+        if pb_ok[b] == 1:
+            area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[f, C_LAM], table[f, C_PBE],
+                                                                  table[f, C_PBKNKS])
+            e += 0.5 * knb * area * gap * gap + 0.5 * pb_fs[b] ** 2 / (ksb * area) + 0.5 * pb_m[b] ** 2 / (knb * inertia)
+    return e
+
+
+def particle_csr(n: int, pi: np.ndarray, pj: np.ndarray):
+    """Per-particle lists of pair indices: (ptr (n+1), pair index, side 0 = i / 1 = j)."""
+    m = pi.shape[0]
+    owner = np.concatenate((pi, pj)).astype(np.int64)
+    pair = np.concatenate((np.arange(m), np.arange(m))).astype(np.int64)
+    side = np.concatenate((np.zeros(m, np.int64), np.ones(m, np.int64)))
+    order = np.argsort(owner, kind="stable")
+    ptr = np.zeros(n + 1, np.int64)
+    np.add.at(ptr, owner + 1, 1)
+    return np.cumsum(ptr), pair[order], side[order]
+
+
+@njit(cache=True, parallel=True)
+def gather(n, ptr, pair, side, pforce, ptorque, f, tq):
+    """Add each particle's pair forces and torques into f, tq (no write races: one particle per thread)."""
+    for p in prange(n):
+        fx = 0.0
+        fy = 0.0
+        t = 0.0
+        for k in range(ptr[p], ptr[p + 1]):
+            b = pair[k]
+            if side[k] == 1:
+                fx += pforce[b, 0]
+                fy += pforce[b, 1]
+                t += ptorque[b, 1]
+            else:
+                fx -= pforce[b, 0]
+                fy -= pforce[b, 1]
+                t += ptorque[b, 0]
+        f[p, 0] += fx
+        f[p, 1] += fy
+        tq[p] += t

@@ -1,0 +1,234 @@
+"""Unbonded contacts: cell-list detection, the linear contact kernel, rigid walls.
+
+Contact law: the linear contact of PC2004 Sec. 2.2.1 (``dem.bonds.contact_force``
+with ``bonded=False``): overlap u = r_A + r_B - d, F_n = -k_n u (compression),
+incremental shear with Coulomb slip |F_s| <= mu |F_n|; k_n, k_s and mu of the
+pair's family (matrix-matrix, diamond-diamond, diamond/matrix boundary).
+
+Detection: a cell grid of size 2 r_max + skin; every pair closer than
+r_A + r_B + skin that is neither bonded (bonded pairs, intact or broken, are
+handled by their bond entry, which becomes a frictional contact once broken)
+nor inside one rigid clump goes into a Verlet list. The list is rebuilt
+before any particle has moved skin / 2 since the last build; shear forces of
+pairs that persist are carried over.
+
+Walls: rigid circles (the pins) and half-planes (platens), frictionless,
+normal stiffness k_w [N/m] each; a wall's reaction is summed every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics
+
+WALL_CIRCLE, WALL_PLANE = 0, 1
+
+
+@njit(cache=True)
+def _cells(x, cell, x0, y0, nx, ny):
+    n = x.shape[0]
+    head = -np.ones(nx * ny, np.int64)
+    nxt = np.empty(n, np.int64)
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    for i in range(n):
+        a = min(nx - 1, max(0, int((x[i, 0] - x0) / cell)))
+        c = min(ny - 1, max(0, int((x[i, 1] - y0) / cell)))
+        cx[i] = a
+        cy[i] = c
+        nxt[i] = head[c * nx + a]
+        head[c * nx + a] = i
+    return head, nxt, cx, cy
+
+
+@njit(cache=True)
+def _is_bonded(i, j, bptr, bpair, bi, bj):
+    for k in range(bptr[i], bptr[i + 1]):
+        b = bpair[k]
+        if bi[b] == j or bj[b] == j:
+            return True
+    return False
+
+
+@njit(cache=True)
+def find_pairs(x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs):
+    """Verlet list of unbonded pairs (i < j) closer than r_i + r_j + skin, grouped by i.
+
+    Returns (ci, cj, cfs, ptr_by_i) with shear forces carried over from the old list."""
+    n = x.shape[0]
+    rmax = 0.0
+    x0 = np.inf
+    y0 = np.inf
+    x1 = -np.inf
+    y1 = -np.inf
+    for i in range(n):
+        rmax = max(rmax, r[i])
+        x0 = min(x0, x[i, 0])
+        y0 = min(y0, x[i, 1])
+        x1 = max(x1, x[i, 0])
+        y1 = max(y1, x[i, 1])
+    cell = 2.0 * rmax + skin
+    nx = max(1, int((x1 - x0) / cell) + 1)
+    ny = max(1, int((y1 - y0) / cell) + 1)
+    head, nxt, cx, cy = _cells(x, cell, x0, y0, nx, ny)
+    count = np.zeros(n + 1, np.int64)
+    for sweep in range(2):
+        if sweep == 1:
+            ptr = np.zeros(n + 1, np.int64)
+            for i in range(n):
+                ptr[i + 1] = ptr[i] + count[i]
+            m = ptr[n]
+            ci = np.empty(m, np.int64)
+            cj = np.empty(m, np.int64)
+            cfs = np.zeros(m)
+            fill = ptr[:-1].copy()
+        for i in range(n):
+            for oy in range(-1, 2):
+                yy = cy[i] + oy
+                if yy < 0 or yy >= ny:
+                    continue
+                for ox in range(-1, 2):
+                    xx = cx[i] + ox
+                    if xx < 0 or xx >= nx:
+                        continue
+                    j = head[yy * nx + xx]
+                    while j >= 0:
+                        if j > i and (body[i] < 0 or body[i] != body[j]):
+                            dx = x[j, 0] - x[i, 0]
+                            dy = x[j, 1] - x[i, 1]
+                            lim = r[i] + r[j] + skin
+                            if dx * dx + dy * dy < lim * lim and not _is_bonded(i, j, bptr, bpair, bi, bj):
+                                if sweep == 0:
+                                    count[i] += 1
+                                else:
+                                    k = fill[i]
+                                    ci[k] = i
+                                    cj[k] = j
+                                    for q in range(old_ptr[i], old_ptr[i + 1]):
+                                        if old_j[q] == j:
+                                            cfs[k] = old_fs[q]
+                                            break
+                                    fill[i] += 1
+                        j = nxt[j]
+    return ci, cj, cfs, ptr
+
+
+@njit(cache=True)
+def pair_family(fa, fb):
+    """0 matrix-matrix, 1 diamond-diamond, 2 diamond/matrix boundary (particle families 0 / 1)."""
+    if fa == fb:
+        return fa
+    return 2
+
+
+@njit(cache=True, inline="always")
+def contact_update(k, x, v, w, r, pfam, ci, cj, cfs, table, dt):
+    """Contact k of the Verlet list: (F_x, F_y on cj[k], torque on ci[k], torque on cj[k])."""
+    i = ci[k]
+    j = cj[k]
+    ra = r[i]
+    rb = r[j]
+    dx = x[j, 0] - x[i, 0]
+    dy = x[j, 1] - x[i, 1]
+    if dx * dx + dy * dy >= (ra + rb) ** 2:
+        cfs[k] = 0.0
+        return 0.0, 0.0, 0.0, 0.0
+    d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
+                                          v[j, 0], v[j, 1], w[i], w[j], ra, rb, dt)
+    gap = d - ra - rb
+    f = pair_family(pfam[i], pfam[j])
+    kn, ks = contact_stiffness(ra, rb, table[f, C_EC], table[f, C_KNKS])
+    fn, fs, slipped = contact_force(kn, ks, table[f, C_MU], gap, cfs[k], dus, False)
+    cfs[k] = fs
+    return -fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra, -fs * rb
+
+
+@njit(cache=True, parallel=True)
+def contact_forces(x, v, w, r, pfam, ci, cj, cfs, table, dt, cforce, ctorque):
+    """Linear frictional contacts of the Verlet list, in parallel; cforce[k] is the force on cj[k]."""
+    for k in prange(ci.shape[0]):
+        fx, fy, ti, tj = contact_update(k, x, v, w, r, pfam, ci, cj, cfs, table, dt)
+        cforce[k, 0] = fx
+        cforce[k, 1] = fy
+        ctorque[k, 0] = ti
+        ctorque[k, 1] = tj
+
+
+@njit(cache=True)
+def contact_strain_energy(x, r, pfam, ci, cj, cfs, table):
+    e = 0.0
+    for k in range(ci.shape[0]):
+        i = ci[k]
+        j = cj[k]
+        d = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2)
+        gap = d - r[i] - r[j]
+        if gap < 0.0:
+            f = pair_family(pfam[i], pfam[j])
+            kn, ks = contact_stiffness(r[i], r[j], table[f, C_EC], table[f, C_KNKS])
+            e += 0.5 * kn * gap * gap + 0.5 * cfs[k] ** 2 / ks
+    return e
+
+
+# ----------------------------------------------------------------- walls
+@njit(cache=True)
+def wall_overlap(wtype, geo, px, py, rad):
+    """Overlap (m, > 0 in contact) and unit normal pointing from the wall into the particle."""
+    if wtype == WALL_CIRCLE:
+        dx = px - geo[0]
+        dy = py - geo[1]
+        d = math.sqrt(dx * dx + dy * dy)
+        return geo[2] + rad - d, dx / d, dy / d
+    # half-plane: particles live where n . (x - p) > 0
+    s = (px - geo[0]) * geo[2] + (py - geo[1]) * geo[3]
+    return rad - s, geo[2], geo[3]
+
+
+@njit(cache=True)
+def wall_forces(x, r, wtype, wgeo, wkn, wptr, widx, f, wforce):
+    """Frictionless linear wall contacts F = k_w u n on the particle; wforce[w] = reaction on wall w."""
+    for wl in range(wtype.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        for k in range(wptr[wl], wptr[wl + 1]):
+            p = widx[k]
+            ov, nx, ny = wall_overlap(wtype[wl], wgeo[wl], x[p, 0], x[p, 1], r[p])
+            if ov > 0.0:
+                fn = wkn[wl] * ov
+                f[p, 0] += fn * nx
+                f[p, 1] += fn * ny
+                fx -= fn * nx
+                fy -= fn * ny
+        wforce[wl, 0] = fx
+        wforce[wl, 1] = fy
+
+
+@njit(cache=True)
+def wall_strain_energy(x, r, wtype, wgeo, wkn, wptr, widx):
+    e = 0.0
+    for wl in range(wtype.shape[0]):
+        for k in range(wptr[wl], wptr[wl + 1]):
+            p = widx[k]
+            ov, nx, ny = wall_overlap(wtype[wl], wgeo[wl], x[p, 0], x[p, 1], r[p])
+            if ov > 0.0:
+                e += 0.5 * wkn[wl] * ov * ov
+    return e
+
+
+def wall_candidates(x, r, wtype, wgeo, margin):
+    """Particles within ``margin`` of touching each wall: (ptr, idx)."""
+    idx = []
+    ptr = [0]
+    for wl in range(len(wtype)):
+        g = wgeo[wl]
+        if wtype[wl] == WALL_CIRCLE:
+            s = np.hypot(x[:, 0] - g[0], x[:, 1] - g[1]) - g[2] - r
+        else:
+            s = (x[:, 0] - g[0]) * g[2] + (x[:, 1] - g[1]) * g[3] - r
+        sel = np.nonzero(s < margin)[0]
+        idx.append(sel)
+        ptr.append(ptr[-1] + len(sel))
+    return np.array(ptr, np.int64), (np.concatenate(idx) if idx else np.zeros(0)).astype(np.int64)

@@ -1,0 +1,283 @@
+"""The thin Python driver: owns the state arrays, steps them in chunks, checks stability.
+
+A :class:`Simulation` holds a :class:`dem.model.Model`'s arrays plus the
+dynamic state (velocities, bond states, the contact list, walls, clumps).
+:meth:`Simulation.run_steps` advances in chunks through the numba kernel
+:func:`dem.integrate.advance`, rebuilding the contact list and the wall
+candidate lists between chunks, and raises :class:`DemInstabilityError`
+when
+
+* a position or velocity is not finite,
+* the kinetic energy exceeds the work put in by the walls (energy created
+  from nothing: with damping and breakage energy can only be lost),
+* a particle leaves the box around the specimen (more than ``escape`` times
+  the specimen size away),
+* the timestep asked for is above the computed stable one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numba
+import numpy as np
+
+from .bonds import bond_strain_energy, particle_csr
+from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pairs, wall_candidates,
+                       wall_strain_energy)
+from .errors import DemInstabilityError
+from .integrate import advance, critical_timestep, kinetic_energy, place_clump_members
+
+DEFAULT_ALPHA = 0.7       # local damping (PC2004 use 0.7)
+DEFAULT_SAFETY = 0.8      # dt = safety * dt_crit
+SKIN_FACTOR = 0.2         # Verlet skin, fraction of the mean radius
+
+
+def threads_for(n_particles: int) -> int:
+    """Threads for a run: ``DTRS_DEM_THREADS`` if set, else 1 below 15k particles (measured: on
+    the shared 2-core machine a second thread did not pay off at 4.6k particles), else numba's."""
+    env = os.environ.get("DTRS_DEM_THREADS")
+    if env:
+        try:
+            k = int(env)
+        except ValueError:
+            raise ValueError(f"DTRS_DEM_THREADS = {env!r}: allowed a positive integer") from None
+        if k < 1:
+            raise ValueError(f"DTRS_DEM_THREADS = {env!r}: allowed a positive integer")
+        return min(k, numba.config.NUMBA_NUM_THREADS)
+    return 1 if n_particles < 15000 else numba.config.NUMBA_NUM_THREADS
+
+
+class Simulation:
+    def __init__(self, model, table: np.ndarray, densities: tuple[float, float], alpha: float = DEFAULT_ALPHA,
+                 safety: float = DEFAULT_SAFETY, dt: float | None = None, escape: float = 0.5):
+        if not (0.0 < safety <= 1.0):
+            raise ValueError(f"timestep safety = {safety!r}: allowed 0 < safety <= 1")
+        if not (0.0 <= alpha < 1.0):
+            raise ValueError(f"local damping alpha = {alpha!r}: allowed 0 <= alpha < 1")
+        self.model = model
+        self.table = np.ascontiguousarray(table, dtype=np.float64)
+        self.alpha = float(alpha)
+        n = len(model.r)
+        self.n = n
+        self.x = model.x.copy()
+        self.x0 = model.x.copy()
+        self.r = model.r.copy()
+        self.pfam = model.pfam.astype(np.int64)
+        self.body = model.body.astype(np.int64)
+        rho = np.where(self.pfam == 1, densities[1], densities[0])
+        self.m = rho * math.pi * self.r**2
+        self.mom_i = 0.5 * self.m * self.r**2
+        self.v = np.zeros((n, 2))
+        self.th = np.zeros(n)
+        self.w = np.zeros(n)
+        self.f = np.zeros((n, 2))
+        self.tq = np.zeros(n)
+        self.active = (self.body < 0).astype(np.uint8)
+        # bonds
+        nb = len(model.bi)
+        self.bi, self.bj, self.bfam, self.bd0 = model.bi, model.bj, model.bfam, model.bd0
+        self.pb_ok = np.ones(nb, np.uint8)
+        cb_strength = self.table[self.bfam, 8]
+        self.cb_ok = (cb_strength > 0).astype(np.uint8)
+        self.pb_fs = np.zeros(nb)
+        self.pb_m = np.zeros(nb)
+        self.c_fs = np.zeros(nb)
+        self.bforce = np.zeros((nb, 2))
+        self.btorque = np.zeros((nb, 2))
+        self.brk_step = -np.ones(nb, np.int64)
+        self.brk_mode = np.zeros(nb, np.int64)
+        self.brk_xy = np.zeros((nb, 2))
+        self.released = np.zeros(nb)
+        self.bptr, self.bpair, self.bside = particle_csr(n, self.bi, self.bj)
+        # clumps
+        nc = len(model.clump_grain)
+        self.cx = model.clump_x.copy()
+        self.cv = np.zeros((nc, 2))
+        self.cth = np.zeros(nc)
+        self.cw = np.zeros(nc)
+        self.c_m = model.clump_area * densities[1]
+        self.c_i = self.c_m * model.clump_polar
+        self.c_inv_m = np.where(self.c_m > 0, 1.0 / np.maximum(self.c_m, 1e-300), 0.0)
+        self.c_inv_i = np.where(self.c_i > 0, 1.0 / np.maximum(self.c_i, 1e-300), 0.0)
+        members = np.nonzero(self.body >= 0)[0]
+        order = np.argsort(self.body[members], kind="stable")
+        self.cmem = members[order].astype(np.int64)
+        counts = np.bincount(self.body[self.cmem], minlength=nc) if nc else np.zeros(0, np.int64)
+        self.cptr_c = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+        self.crel = self.x[self.cmem] - self.cx[self.body[self.cmem]] if nc else np.zeros((0, 2))
+        self.inv_m = np.where(self.active == 1, 1.0 / self.m, 0.0)
+        self.inv_i = np.where(self.active == 1, 1.0 / self.mom_i, 0.0)
+        # walls
+        self.wtype = np.zeros(0, np.int64)
+        self.wgeo = np.zeros((0, 4))
+        self.wvel = np.zeros((0, 2))
+        self.wkn = np.zeros(0)
+        self.wforce = np.zeros((0, 2))
+        self.wall_names: list[str] = []
+        # contacts
+        self.skin = SKIN_FACTOR * model.mean_radius
+        self.ci = np.zeros(0, np.int64)
+        self.cj = np.zeros(0, np.int64)
+        self.cfs = np.zeros(0)
+        self.cptr_i = np.zeros(n + 1, np.int64)
+        self.x_ref = self.x.copy()
+        # time
+        self.dt_crit = float(critical_timestep(self.r, self.m, self.mom_i, self.body, self.c_m, self.c_i,
+                                               self.bi, self.bj, self.bfam, self.table))
+        if dt is None:
+            dt = safety * self.dt_crit
+        elif dt > self.dt_crit:
+            raise DemInstabilityError(
+                f"timestep dt = {dt:.3e} s is above the stable one {self.dt_crit:.3e} s "
+                f"(min sqrt(m/k_t), sqrt(I/k_r) over particles); allowed dt <= dt_crit")
+        self.dt = float(dt)
+        self.step = 0
+        self.acc = np.zeros(2)      # [damping work, wall work]  J per m
+        self.escape = escape
+        lo = self.x.min(axis=0)
+        hi = self.x.max(axis=0)
+        size = float(max(hi - lo))
+        self.box_lo = lo - escape * size
+        self.box_hi = hi + escape * size
+        self.fixed_mask = np.zeros(n, bool)
+        self.threads = threads_for(n)
+        self._rebuild(margin=self.skin)
+
+    # --------------------------------------------------------------- setup
+    def add_circle_wall(self, name, centre, radius, velocity=(0.0, 0.0), kn=None):
+        return self._add_wall(name, WALL_CIRCLE, (centre[0], centre[1], radius, 0.0), velocity, kn)
+
+    def add_plane_wall(self, name, point, normal, velocity=(0.0, 0.0), kn=None):
+        nrm = np.asarray(normal, float) / np.linalg.norm(normal)
+        return self._add_wall(name, WALL_PLANE, (point[0], point[1], nrm[0], nrm[1]), velocity, kn)
+
+    def _add_wall(self, name, wtype, geo, velocity, kn):
+        if kn is None:
+            kn = 2.0 * self.table[0, 0]        # rigid wall on a disc: twice a disc-disc contact, N/m
+        self.wall_names.append(name)
+        self.wtype = np.append(self.wtype, wtype).astype(np.int64)
+        self.wgeo = np.vstack((self.wgeo, np.asarray(geo, float)))
+        self.wvel = np.vstack((self.wvel, np.asarray(velocity, float)))
+        self.wkn = np.append(self.wkn, float(kn))
+        self.wforce = np.zeros((len(self.wtype), 2))
+        self._rebuild(margin=self.skin)
+        return len(self.wtype) - 1
+
+    def set_wall_velocity(self, k, velocity):
+        self.wvel[k] = velocity
+
+    def fix_particles(self, mask):
+        """Hold these particles still (zero velocity, no integration)."""
+        self.fixed_mask |= np.asarray(mask, bool)
+        self.active[self.fixed_mask] = 0
+        self.v[self.fixed_mask] = 0.0
+        self.w[self.fixed_mask] = 0.0
+
+    # --------------------------------------------------------------- stepping
+    def _rebuild(self, margin):
+        old_ptr, old_j, old_fs = self.cptr_i, self.cj, self.cfs
+        self.ci, self.cj, self.cfs, self.cptr_i = find_pairs(self.x, self.r, self.skin, self.body, self.bptr,
+                                                             self.bpair, self.bi, self.bj, old_ptr, old_j, old_fs)
+        self.cptr, self.cpair, self.cside = particle_csr(self.n, self.ci, self.cj)
+        self.cforce = np.zeros((len(self.ci), 2))
+        self.ctorque = np.zeros((len(self.ci), 2))
+        self.wptr, self.widx = wall_candidates(self.x, self.r, self.wtype, self.wgeo, margin)
+        self.x_ref = self.x.copy()
+
+    def run_steps(self, nsteps: int, chunk: int = 200):
+        """Advance nsteps steps (contact lists rebuilt at least every ``chunk`` steps)."""
+        before = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            self._run_steps(nsteps, chunk)
+        finally:
+            numba.set_num_threads(before)
+
+    def _run_steps(self, nsteps, chunk):
+        if self.step == 0 and not self._started:
+            self._started = True
+            self.initial_energy = self.strain_energy() + self.kinetic_energy()
+        done = 0
+        while done < nsteps:
+            k = min(chunk, nsteps - done)
+            wall_travel = float(np.max(np.abs(self.wvel)) * k * self.dt) if len(self.wvel) else 0.0
+            self._rebuild(margin=self.skin + wall_travel)
+            got = advance(k, self.dt, self.alpha, self.step, 0.5 * self.skin,
+                          self.x, self.v, self.th, self.w, self.r, self.inv_m, self.inv_i, self.active, self.pfam,
+                          self.bi, self.bj, self.bfam, self.bd0, self.pb_ok, self.cb_ok, self.pb_fs, self.pb_m,
+                          self.c_fs, self.table, self.bforce, self.btorque, self.brk_step, self.brk_mode,
+                          self.brk_xy, self.released, self.bptr, self.bpair, self.bside,
+                          self.ci, self.cj, self.cfs, self.cforce, self.ctorque, self.cptr, self.cpair, self.cside,
+                          self.wtype, self.wgeo, self.wvel, self.wkn, self.wptr, self.widx, self.wforce,
+                          self.cx, self.cv, self.cth, self.cw, self.c_inv_m, self.c_inv_i, self.cptr_c, self.cmem,
+                          self.crel, self.f, self.tq, self.x_ref, self.acc)
+            self.step += got
+            done += got
+        self.check()
+
+    def check(self):
+        """Raise DemInstabilityError on non-finite state, energy created, or escaping particles."""
+        if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.v))):
+            raise DemInstabilityError(f"step {self.step}: a position or velocity is not finite (dt = {self.dt:.3e} s)")
+        out = np.any((self.x < self.box_lo) | (self.x > self.box_hi), axis=1) & (self.active == 1)
+        if out.any():
+            # A disc with no intact bond left flying off after breakage is physical (spall): it is
+            # frozen and counted. A disc still bonded outside the box means the run is unstable.
+            intact = (self.pb_ok == 1) | (self.cb_ok == 1)
+            bonded = np.zeros(self.n, bool)
+            bonded[self.bi[intact]] = True
+            bonded[self.bj[intact]] = True
+            bad = out & bonded
+            ejected = out & ~bonded
+            self.active[ejected] = 0
+            self.v[ejected] = 0.0
+            self.w[ejected] = 0.0
+            self.inv_m[ejected] = 0.0
+            self.inv_i[ejected] = 0.0
+            self.ejected += int(ejected.sum())
+            if bad.any() or self.ejected > 0.01 * self.n:
+                p = int(np.nonzero(out)[0][0])
+                raise DemInstabilityError(
+                    f"step {self.step}: {int(out.sum())} particle(s) left the specimen's box "
+                    f"({int(bad.sum())} still bonded, {self.ejected} free ones ejected so far), e.g. #{p} at "
+                    f"{self.x[p] * 1e3} mm (box {self.box_lo * 1e3} .. {self.box_hi * 1e3} mm)")
+        ke = self.kinetic_energy()
+        e_in = self.acc[1] + self.initial_energy
+        if ke > 1.05 * max(e_in, 0.0) + 1e-12:
+            raise DemInstabilityError(
+                f"step {self.step}: kinetic energy {ke:.3e} J/m exceeds the work put in {e_in:.3e} J/m: "
+                f"energy is being created, the run is unstable (dt = {self.dt:.3e} s, dt_crit = {self.dt_crit:.3e} s)")
+
+    initial_energy = 0.0
+    ejected = 0
+    _started = False
+
+    # --------------------------------------------------------------- energies
+    def kinetic_energy(self) -> float:
+        return float(kinetic_energy(self.v, self.w, self.m, self.mom_i, self.active, self.cv, self.cw, self.c_m,
+                                    self.c_i))
+
+    def strain_energy(self) -> float:
+        e = bond_strain_energy(self.x, self.r, self.bi, self.bj, self.bfam, self.bd0, self.pb_ok, self.cb_ok,
+                               self.pb_fs, self.pb_m, self.c_fs, self.table)
+        e += contact_strain_energy(self.x, self.r, self.pfam, self.ci, self.cj, self.cfs, self.table)
+        e += wall_strain_energy(self.x, self.r, self.wtype, self.wgeo, self.wkn, self.wptr, self.widx)
+        return float(e)
+
+    def energies(self) -> dict:
+        """Energy bookkeeping (J per m of thickness): strain, kinetic, damped, released by breakage, wall work."""
+        return {"strain": self.strain_energy(), "kinetic": self.kinetic_energy(), "damped": float(self.acc[0]),
+                "released_by_breakage": float(self.released.sum()), "wall_work": float(self.acc[1])}
+
+    # --------------------------------------------------------------- queries
+    def broken(self) -> np.ndarray:
+        return np.nonzero(self.brk_step >= 0)[0]
+
+    def wall_force(self, k) -> np.ndarray:
+        return self.wforce[k].copy()
+
+    def place_clumps(self):
+        place_clump_members(self.cx, self.cv, self.cth, self.cw, self.cptr_c, self.cmem, self.crel, self.x, self.v,
+                            self.w)

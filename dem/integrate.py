@@ -1,0 +1,233 @@
+"""Time integration: velocity-Verlet with local non-viscous damping, rigid clumps, stable timestep.
+
+Velocity-Verlet (one step of size dt)::
+
+    v  <- v + (dt / 2) (F_n + F_d) / m          first half kick
+    x  <- x + dt v                              drift (walls and clumps move too)
+    F_{n+1} <- forces(x, v)                     bonds, contacts, walls (v is the half-step velocity,
+                                                so shear increments are exactly v dt)
+    v  <- v + (dt / 2) (F_{n+1} + F_d) / m      second half kick
+
+and the same for rotations with the moment of inertia. Local non-viscous
+damping (PC2004 Eq. 2; Cundall 1987): F_d = -alpha |F| sign(v), component by
+component, alpha = 0 switches it off (then the scheme is symplectic and
+conserves energy to O(dt^2), tests/dem/test_energy.py).
+
+Rigid clumps (the fast diamond option): a grain's member discs move as one
+rigid body whose mass and polar moment are those of the hexagon; forces and
+torques on members are summed to the clump about its centre.
+
+Stable timestep: dt_crit = min over particles of sqrt(m / k_t) and
+sqrt(I / k_r), with k_t and k_r the sums of the translational and rotational
+stiffnesses of the particle's bonds (PFC's estimate, Itasca; Potyondy &
+Cundall 2004 Sec. 2.3); dt = safety * dt_crit, 0 < safety <= 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, contact_stiffness,
+                    gather, parallel_bond_geometry)
+from .contacts import contact_forces, wall_forces
+
+
+@njit(cache=True)
+def compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+                   bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
+                   ci, cj, cfs, cforce, ctorque, cptr, cpair, cside,
+                   wtype, wgeo, wkn, wptr, widx, wforce, f, tq):
+    """All forces and torques on all particles at the current state: one parallel loop over
+    pairs writes per-pair forces, then each particle gathers its own (no write races)."""
+    n = x.shape[0]
+    f[:] = 0.0
+    tq[:] = 0.0
+    bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+                bforce, btorque, brk_step, brk_mode, brk_xy, released)
+    gather(n, bptr, bpair, bside, bforce, btorque, f, tq)
+    if ci.shape[0] > 0:
+        contact_forces(x, v, w, r, pfam, ci, cj, cfs, table, dt, cforce, ctorque)
+        gather(n, cptr, cpair, cside, cforce, ctorque, f, tq)
+    wall_forces(x, r, wtype, wgeo, wkn, wptr, widx, f, wforce)
+
+
+@njit(cache=True)
+def _damped(fc, vc, alpha):
+    if vc > 0.0:
+        return fc - alpha * abs(fc)
+    if vc < 0.0:
+        return fc + alpha * abs(fc)
+    return fc
+
+
+@njit(cache=True)
+def kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt):
+    """Half kick of free particles; returns the work done by damping (J per m)."""
+    damp = 0.0
+    for p in range(v.shape[0]):
+        if active[p] == 0:
+            continue
+        e = 0.0
+        for k in range(2):
+            fd = _damped(f[p, k], v[p, k], alpha)
+            e += abs(fd - f[p, k]) * abs(v[p, k])
+            v[p, k] += half_dt * fd * inv_m[p]
+        md = _damped(tq[p], w[p], alpha)
+        e += abs(md - tq[p]) * abs(w[p])
+        w[p] += half_dt * md * inv_i[p]
+        damp += e * half_dt
+    return damp
+
+
+@njit(cache=True)
+def kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
+    damp = 0.0
+    for c in range(cx.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        t = 0.0
+        for k in range(cptr[c], cptr[c + 1]):
+            p = cmem[k]
+            fx += f[p, 0]
+            fy += f[p, 1]
+            t += tq[p] + (x[p, 0] - cx[c, 0]) * f[p, 1] - (x[p, 1] - cx[c, 1]) * f[p, 0]
+        fdx = _damped(fx, cv[c, 0], alpha)
+        fdy = _damped(fy, cv[c, 1], alpha)
+        md = _damped(t, cw[c], alpha)
+        damp += (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
+        cv[c, 0] += half_dt * fdx * c_inv_m[c]
+        cv[c, 1] += half_dt * fdy * c_inv_m[c]
+        cw[c] += half_dt * md * c_inv_i[c]
+    return damp
+
+
+@njit(cache=True)
+def place_clump_members(cx, cv, cth, cw, cptr, cmem, crel, x, v, w):
+    """Members follow their clump: x = X + R(theta) r0, v = V + w x (x - X)."""
+    for c in range(cx.shape[0]):
+        cs = math.cos(cth[c])
+        sn = math.sin(cth[c])
+        for k in range(cptr[c], cptr[c + 1]):
+            p = cmem[k]
+            rx = cs * crel[k, 0] - sn * crel[k, 1]
+            ry = sn * crel[k, 0] + cs * crel[k, 1]
+            x[p, 0] = cx[c, 0] + rx
+            x[p, 1] = cx[c, 1] + ry
+            v[p, 0] = cv[c, 0] - cw[c] * ry
+            v[p, 1] = cv[c, 1] + cw[c] * rx
+            w[p] = cw[c]
+
+
+@njit(cache=True)
+def drift(x, th, v, w, active, dt):
+    for p in range(x.shape[0]):
+        if active[p] == 1:
+            x[p, 0] += dt * v[p, 0]
+            x[p, 1] += dt * v[p, 1]
+            th[p] += dt * w[p]
+
+
+@njit(cache=True)
+def advance(nsteps, dt, alpha, step0, half_skin,
+            x, v, th, w, r, inv_m, inv_i, active, pfam,
+            bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+            bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
+            ci, cj, cfs, cforce, ctorque, cptr, cpair, cside,
+            wtype, wgeo, wvel, wkn, wptr, widx, wforce,
+            cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel,
+            f, tq, x_ref, acc):
+    """Run up to nsteps velocity-Verlet steps; stop early (return the count) when a particle
+    has moved half_skin since the contact list was built, or a position is not finite.
+
+    acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m)."""
+    half_dt = 0.5 * dt
+    nw = wtype.shape[0]
+    wold = np.empty((nw, 2))
+    lim2 = half_skin * half_skin
+    for s in range(nsteps):
+        acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
+        if cx.shape[0] > 0:
+            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+        drift(x, th, v, w, active, dt)
+        if cx.shape[0] > 0:
+            for c in range(cx.shape[0]):
+                cx[c, 0] += dt * cv[c, 0]
+                cx[c, 1] += dt * cv[c, 1]
+                cth[c] += dt * cw[c]
+            place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+        for wl in range(nw):
+            wgeo[wl, 0] += dt * wvel[wl, 0]
+            wgeo[wl, 1] += dt * wvel[wl, 1]
+            wold[wl, 0] = wforce[wl, 0]
+            wold[wl, 1] = wforce[wl, 1]
+        compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt,
+                       step0 + s, bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
+                       ci, cj, cfs, cforce, ctorque, cptr, cpair, cside, wtype, wgeo, wkn, wptr, widx, wforce,
+                       f, tq)
+        for wl in range(nw):
+            # trapezoidal work of the wall on the particles: -(reaction) . v_wall dt
+            acc[1] -= 0.5 * ((wold[wl, 0] + wforce[wl, 0]) * wvel[wl, 0]
+                             + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
+        acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
+        if cx.shape[0] > 0:
+            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+            place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+        if (s & 15) == 15:
+            for p in range(x.shape[0]):
+                d2 = (x[p, 0] - x_ref[p, 0]) ** 2 + (x[p, 1] - x_ref[p, 1]) ** 2
+                if not (d2 <= lim2):
+                    return s + 1
+    return nsteps
+
+
+@njit(cache=True)
+def kinetic_energy(v, w, m, mom_i, active, cv, cw, c_m, c_i):
+    e = 0.0
+    for p in range(v.shape[0]):
+        if active[p] == 1:
+            e += 0.5 * m[p] * (v[p, 0] ** 2 + v[p, 1] ** 2) + 0.5 * mom_i[p] * w[p] ** 2
+    for c in range(cv.shape[0]):
+        e += 0.5 * c_m[c] * (cv[c, 0] ** 2 + cv[c, 1] ** 2) + 0.5 * c_i[c] * cw[c] ** 2
+    return e
+
+
+@njit(cache=True)
+def critical_timestep(r, m, mom_i, body, c_m, c_i, bi, bj, bfam, table):
+    """PFC estimate min(sqrt(m / k_t), sqrt(I / k_r)) over free particles and clumps (s).
+
+    k_t = sum over bonds of max(k_n + k_n_pb A, k_s + k_s_pb A);
+    k_r = sum over bonds of k_n_pb I + (k_s + k_s_pb A) r^2 (r the particle's arm);
+    a clump sums its members' bonds, with arms measured to its centre bounded by
+    its circumradius (passed in via the members' sums here as r^2 of the member)."""
+    n = r.shape[0]
+    kt = np.zeros(n)
+    kr = np.zeros(n)
+    for b in range(bi.shape[0]):
+        i = bi[b]
+        j = bj[b]
+        fm = bfam[b]
+        kn, ks = contact_stiffness(r[i], r[j], table[fm, C_EC], table[fm, C_KNKS])
+        area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[fm, C_LAM], table[fm, C_PBE],
+                                                              table[fm, C_PBKNKS])
+        k_t = max(kn + knb * area, ks + ksb * area)
+        kt[i] += k_t
+        kt[j] += k_t
+        kr[i] += knb * inertia + (ks + ksb * area) * r[i] ** 2
+        kr[j] += knb * inertia + (ks + ksb * area) * r[j] ** 2
+    dt = np.inf
+    ct = np.zeros(c_m.shape[0])
+    for p in range(n):
+        if body[p] >= 0:
+            ct[body[p]] += kt[p]
+            continue
+        if kt[p] > 0.0:
+            dt = min(dt, math.sqrt(m[p] / kt[p]))
+        if kr[p] > 0.0:
+            dt = min(dt, math.sqrt(mom_i[p] / kr[p]))
+    for c in range(c_m.shape[0]):
+        if ct[c] > 0.0:
+            dt = min(dt, math.sqrt(c_m[c] / ct[c]))
+    return dt

@@ -1,0 +1,197 @@
+"""Dense polydisperse disc packing of a rectangle, reproducible by seed.
+
+Method (a geometric variant of the PFC radius-expansion method, Potyondy &
+Cundall 2004 Sec. 3.1): draw ``n`` centres uniformly in the box and radii
+uniformly in [r_min, r_max] (r_max / r_min = ``radius_ratio``), with ``n``
+chosen so that the discs' total area is ``solid_fraction`` of the box; then
+remove the overlaps by Gauss-Seidel sweeps that push every overlapping pair
+apart along its centre line (half the overlap each, applied at once) and push
+discs back inside the box, until the largest overlap is below
+``overlap_tol * r_min``. No forces are involved, so the result is a pure
+function of the seed. Measured porosity and coordination numbers are in
+docs/dem.md and :func:`packing_stats`.
+
+Lengths in m inside (the module is SI like the solver); `*_mm` at the edges.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+# Resolution levels: mean disc radius and radius ratio. r_mean 0.1 mm at
+# coarse gives about 30 discs through the 6 mm height.
+RESOLUTIONS = {
+    "coarse": dict(mean_radius_mm=0.10, radius_ratio=1.66),
+    "default": dict(mean_radius_mm=0.05, radius_ratio=1.66),
+    "fine": dict(mean_radius_mm=0.025, radius_ratio=1.66),
+}
+SOLID_FRACTION = 0.82    # disc area / box area (2D random close packing is about 0.84)
+OVERLAP_TOL = 1e-2       # largest overlap left, as a fraction of r_min (bonds take d0 as reference, so no locked-in force)
+
+
+def check_resolution(resolution) -> dict:
+    if resolution not in RESOLUTIONS:
+        raise ValueError(f"resolution = {resolution!r}: allowed {list(RESOLUTIONS)}")
+    return RESOLUTIONS[resolution]
+
+
+@dataclass
+class Packing:
+    """Disc centres (n, 2) and radii (n,) in m, inside the box [0, width] x [0, height]."""
+
+    x: np.ndarray
+    r: np.ndarray
+    width: float
+    height: float
+    seed: int
+    iterations: int
+    max_overlap: float
+
+
+@njit(cache=True)
+def _relax(x, r, width, height, cell, max_iter, tol):
+    """Gauss-Seidel overlap removal on a cell grid; returns (iterations, largest overlap)."""
+    n = r.shape[0]
+    nx = max(1, int(width / cell))
+    ny = max(1, int(height / cell))
+    head = np.empty(nx * ny, np.int64)
+    nxt = np.empty(n, np.int64)
+    disp = np.zeros((n, 2))
+    worst = 0.0
+    it = 0
+    for it in range(max_iter):
+        head[:] = -1
+        for i in range(n):
+            cx = min(nx - 1, max(0, int(x[i, 0] / cell)))
+            cy = min(ny - 1, max(0, int(x[i, 1] / cell)))
+            c = cy * nx + cx
+            nxt[i] = head[c]
+            head[c] = i
+        disp[:] = 0.0
+        worst = 0.0
+        for i in range(n):
+            cx = min(nx - 1, max(0, int(x[i, 0] / cell)))
+            cy = min(ny - 1, max(0, int(x[i, 1] / cell)))
+            for oy in range(-1, 2):
+                yy = cy + oy
+                if yy < 0 or yy >= ny:
+                    continue
+                for ox in range(-1, 2):
+                    xx = cx + ox
+                    if xx < 0 or xx >= nx:
+                        continue
+                    j = head[yy * nx + xx]
+                    while j >= 0:
+                        if j > i:
+                            dx = x[j, 0] - x[i, 0]
+                            dy = x[j, 1] - x[i, 1]
+                            d = math.sqrt(dx * dx + dy * dy)
+                            ov = r[i] + r[j] - d
+                            if ov > 0.0:
+                                if ov > worst:
+                                    worst = ov
+                                if d < 1e-15:
+                                    dx, dy, d = 1.0, 0.0, 1.0
+                                s = 0.5 * ov / d
+                                x[i, 0] -= s * dx
+                                x[i, 1] -= s * dy
+                                x[j, 0] += s * dx
+                                x[j, 1] += s * dy
+                        j = nxt[j]
+            # the box: a disc must lie inside
+            lo = r[i] - x[i, 0]
+            if lo > 0.0:
+                disp[i, 0] += lo
+                worst = max(worst, lo)
+            hi = x[i, 0] + r[i] - width
+            if hi > 0.0:
+                disp[i, 0] -= hi
+                worst = max(worst, hi)
+            lo = r[i] - x[i, 1]
+            if lo > 0.0:
+                disp[i, 1] += lo
+                worst = max(worst, lo)
+            hi = x[i, 1] + r[i] - height
+            if hi > 0.0:
+                disp[i, 1] -= hi
+                worst = max(worst, hi)
+        if worst < tol:
+            break
+        for i in range(n):
+            x[i, 0] += disp[i, 0]
+            x[i, 1] += disp[i, 1]
+    return it + 1, worst
+
+
+def pack_box(width_m: float, height_m: float, mean_radius_m: float, radius_ratio: float, seed: int,
+             solid_fraction: float = SOLID_FRACTION, max_iter: int = 8000) -> Packing:
+    """Pack the box [0, width] x [0, height] (m) with discs of the given mean radius (m)."""
+    if not (radius_ratio >= 1.0):
+        raise ValueError(f"radius_ratio = {radius_ratio!r}: allowed >= 1")
+    # small boxes jam earlier (wall effect): step the fraction down until the overlaps go
+    for attempt in range(6):
+        try:
+            return _pack_once(width_m, height_m, mean_radius_m, radius_ratio, seed, solid_fraction - 0.01 * attempt,
+                              max_iter)
+        except ValueError:
+            if attempt == 5:
+                raise
+
+
+def _pack_once(width_m, height_m, mean_radius_m, radius_ratio, seed, solid_fraction, max_iter) -> Packing:
+    rng = np.random.default_rng(seed)
+    r_min = 2.0 * mean_radius_m / (1.0 + radius_ratio)
+    r_max = r_min * radius_ratio
+    # E[r^2] of the uniform distribution on [r_min, r_max]
+    mean_r2 = (r_max**3 - r_min**3) / (3.0 * (r_max - r_min)) if r_max > r_min else r_min**2
+    n = int(round(solid_fraction * width_m * height_m / (math.pi * mean_r2)))
+    r = rng.uniform(r_min, r_max, n)
+    x = np.column_stack((rng.uniform(0.0, width_m, n), rng.uniform(0.0, height_m, n)))
+    iters, worst = _relax(x, r, width_m, height_m, 2.0 * r_max, max_iter, OVERLAP_TOL * r_min)
+    if worst >= OVERLAP_TOL * r_min:
+        raise ValueError(f"packing did not converge: largest overlap {worst / r_min:.3g} r_min after {iters} iterations")
+    return Packing(x=x, r=r, width=width_m, height=height_m, seed=seed, iterations=int(iters), max_overlap=float(worst))
+
+
+def packing_stats(x: np.ndarray, r: np.ndarray, width_m: float, height_m: float, bond_pairs: np.ndarray) -> dict:
+    """Porosity of the box and mean coordination number (bonds per disc)."""
+    solid = float(np.sum(np.pi * r**2))
+    n = r.shape[0]
+    return {
+        "n_particles": int(n),
+        "porosity": 1.0 - solid / (width_m * height_m),
+        "coordination": 2.0 * len(bond_pairs) / max(n, 1),
+    }
+
+
+def cache_dir():
+    import os
+    from pathlib import Path
+    base = os.environ.get("DTRS_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "dtrs")
+    return Path(base) / "dem_packings"
+
+
+def pack_box_cached(width_m: float, height_m: float, mean_radius_m: float, radius_ratio: float, seed: int) -> Packing:
+    """:func:`pack_box`, memoised on disk (the packing is a pure function of its arguments)."""
+    key = f"w{width_m:.9g}_h{height_m:.9g}_r{mean_radius_m:.9g}_q{radius_ratio:.6g}_f{SOLID_FRACTION:g}_t{OVERLAP_TOL:g}_s{seed}"
+    path = cache_dir() / f"{key}.npz"
+    if path.is_file():
+        try:
+            z = np.load(path)
+            return Packing(x=z["x"], r=z["r"], width=width_m, height=height_m, seed=seed,
+                           iterations=int(z["iterations"]), max_overlap=float(z["max_overlap"]))
+        except Exception:  # a torn cache file is simply rebuilt
+            pass
+    p = pack_box(width_m, height_m, mean_radius_m, radius_ratio, seed)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{np.random.default_rng().integers(1 << 30)}.tmp.npz")
+        np.savez(tmp, x=p.x, r=p.r, iterations=p.iterations, max_overlap=p.max_overlap)
+        tmp.replace(path)
+    except OSError:
+        pass
+    return p

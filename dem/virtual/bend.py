@@ -1,0 +1,126 @@
+"""Three-point bending (ISO 3325 set-up of the paper): TRS, stiffness, crack path.
+
+Rigid cylindrical pins (radius ``specimen.pin_radius_mm``): two supports
+under the tensile face at x = 2.5 and 27.5 mm and the loading pin on top at
+midspan, driven down at ``velocity_m_s`` after a linear velocity ramp of
+``ramp_s``. The run stops once the force has fallen below ``drop_fraction``
+of its peak after the peak and bonds have broken (or raises no error but reports no TRS if
+``max_travel_mm`` is reached first).
+
+TRS = 3 F L / (2 b h^2) with F / b the peak line force (Specimen.trs_from_line_force_mpa).
+
+Stiffness, two definitions (the record's ``stiffness_n_per_mm`` is the first):
+
+* ``load_pin_travel``: force against the loading pin's travel (what a crosshead reads);
+* ``midspan_gauge``: force against the midspan deflection of the bottom face
+  relative to the bottom face over the supports (discs within one mean
+  diameter of the face and 0.5 mm of x), in ``extra``.
+
+Both are least-squares slopes between 10 % and 40 % of the peak force
+(:func:`dem.virtual.common.initial_slope`). Forces in the record are 3D
+equivalents: line force (N/mm) x ``specimen.thickness_mm``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .common import MM, broken_bond_table, crack_path_mm, debonded_grains, initial_slope
+
+
+@dataclass
+class BendProtocol:
+    velocity_m_s: float = 0.5
+    ramp_s: float = 1e-4
+    drop_fraction: float = 0.7
+    max_travel_mm: float = 3.0
+    record_every: int = 200
+    frames: int = 20           # VTK frames over the run (if a frame callback is given)
+
+
+def _face_group(x, r_mean, xc, y_face, half_x=0.5e-3):
+    return np.nonzero((np.abs(x[:, 0] - xc) < half_x) & (np.abs(x[:, 1] - y_face) < 2.0 * r_mean))[0]
+
+
+def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool = True, frame=None) -> dict:
+    """Drive the bend test on ``sim`` (built from ``layout``); return the measured quantities."""
+    p = protocol or BendProtocol()
+    spec = layout.specimen
+    pins = spec.pin_centres_mm()
+    rp = spec.pin_radius_mm * MM
+    k_load = sim.add_circle_wall("load", np.array(pins["load"]) * MM, rp)
+    sim.add_circle_wall("support_left", np.array(pins["support_left"]) * MM, rp)
+    sim.add_circle_wall("support_right", np.array(pins["support_right"]) * MM, rp)
+    rm = sim.model.mean_radius
+    g_mid = _face_group(sim.x0, rm, spec.midspan_x_mm * MM, 0.0)
+    g_sup = np.concatenate([_face_group(sim.x0, rm, xs * MM, 0.0) for xs in spec.support_x_mm])
+    y_pin0 = sim.wgeo[k_load, 1]
+    travel, force, gauge = [0.0], [0.0], [0.0]
+    peak = 0.0
+    failed = False
+    t = 0.0
+    max_travel = p.max_travel_mm * MM
+    est_steps = int((max_travel / p.velocity_m_s + p.ramp_s) / sim.dt)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=round(p.max_travel_mm, 3), desc="dem bend", unit="mm", leave=False,
+                   bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} mm [{elapsed}<{remaining}]{postfix}")
+    frame_every = max(1, int(0.5 * est_steps / max(p.frames, 1)))
+    next_frame = 0
+    while True:
+        vel = p.velocity_m_s * min(1.0, (t + 0.5 * p.record_every * sim.dt) / p.ramp_s)
+        sim.set_wall_velocity(k_load, (0.0, -vel))
+        sim.run_steps(p.record_every)
+        t = sim.step * sim.dt
+        d = y_pin0 - sim.wgeo[k_load, 1]
+        fy = sim.wforce[k_load, 1]            # reaction on the loading pin (N per m), > 0 pushing it up
+        uy = sim.x[:, 1] - sim.x0[:, 1]
+        gz = float(np.mean(uy[g_sup]) - np.mean(uy[g_mid])) if len(g_mid) and len(g_sup) else float("nan")
+        travel.append(d)
+        force.append(fy)
+        gauge.append(gz)
+        if frame is not None and sim.step >= next_frame:
+            frame(sim, t)
+            next_frame = sim.step + frame_every
+        if bar is not None:
+            bar.n = round(d / MM, 3)
+            bar.set_postfix_str(f"F={fy * MM * spec.thickness_mm:.0f} N, broken={len(sim.broken())}")
+            bar.refresh()
+        if fy > peak:
+            peak = fy
+        elif peak > 0 and fy < p.drop_fraction * peak and len(sim.broken()) > 0:
+            # a drop with no broken bond is a dynamic oscillation, not a failure
+            failed = True
+            break
+        if d >= max_travel:
+            break
+    if bar is not None:
+        bar.close()
+    if frame is not None:
+        frame(sim, t)
+    travel = np.array(travel)
+    force = np.array(force)
+    gauge = np.array(gauge)
+    f3d = force * MM * spec.thickness_mm          # N per m -> N per mm -> N on a bar of thickness_mm
+    k_pin = initial_slope(travel / MM, f3d)
+    k_gauge = initial_slope(gauge / MM, f3d)
+    broken = broken_bond_table(sim)
+    half = spec.span_mm / 2.0
+    return {
+        "deflection_mm": (travel / MM).tolist(),
+        "force_n": f3d.tolist(),
+        "midspan_gauge_mm": (gauge / MM).tolist(),
+        "peak_force_n": float(f3d.max()),
+        "peak_line_force_n_per_mm": float(force.max() * MM),
+        "trs_mpa": float(spec.trs_from_line_force_mpa(force.max() * MM)) if failed else None,
+        "failed": failed,
+        "stiffness_n_per_mm": k_pin,
+        "stiffness_midspan_gauge_n_per_mm": k_gauge,
+        "broken_bonds": broken,
+        "crack_path_mm": crack_path_mm(broken, (spec.midspan_x_mm - half, spec.midspan_x_mm + half), 2 * rm / MM * 2),
+        "debonded_grains": debonded_grains(sim),
+        "protocol": p.__dict__.copy(),
+    }
