@@ -1,0 +1,235 @@
+"""Three-point bending of a layout: model assembly, adaptive loading, results.
+
+The loading pin (rigid cylinder, radius ``pin_radius_mm``) travels down by
+delta; the two supports are fixed rigid cylinders; all three touch the bar
+through frictionless penalty contact (:mod:`fem.contact`). One horizontal
+DOF (the node under the loading pin) is fixed to remove the rigid-body
+translation that frictionless contact leaves free.
+
+Adaptive steps: the step grows when a step converges quickly and shrinks
+when damage grows fast or a step fails; near the peak it is small. A step
+that fails at the smallest size stops the run with
+:class:`fem.errors.FEMConvergenceError` -- unless the matrix crack was
+running unstably (snap-back of a brittle bar under pin-travel control: the
+bar breaks, as in the lab), which ends the test and is recorded as
+``termination = "unstable_crack_growth"``.
+
+Results per step: pin travel (mm), line force on the loading pin (N/mm),
+midspan gauge (bottom-face deflection at midspan relative to the supports).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cases import Layout
+
+from .cohesive import CohesiveOperator
+from .contact import ContactOperator, RigidPin
+from .elastic import BulkOperator
+from .errors import FEMConvergenceError
+from .mesh import FEMMesh, build_mesh
+from .models import bilinear_mixed_mode, crack_band_exponential
+from .solve import Model
+
+
+@dataclass
+class BendResult:
+    travel_mm: list = field(default_factory=list)
+    gauge_mm: list = field(default_factory=list)
+    line_force_n_per_mm: list = field(default_factory=list)
+    termination: str = ""
+    steps: list = field(default_factory=list)  # per-step stats
+    model: Model | None = None
+    fmesh: FEMMesh | None = None
+    wall_s: float = 0.0
+
+    @property
+    def peak_line_force(self) -> float:
+        return float(max(self.line_force_n_per_mm)) if self.line_force_n_per_mm else 0.0
+
+
+def build_bend_model(layout: Layout, params: dict, resolution="coarse", fracture: bool = True,
+                     fmesh: FEMMesh | None = None, solver: str = "superlu") -> tuple[Model, FEMMesh]:
+    sp = layout.specimen
+    fmesh = fmesh or build_mesh(layout, resolution)
+    mesh = fmesh.mesh
+    nt = mesh.t.shape[1]
+    is_matrix = fmesh.grain_of_element < 0
+    mat, dia = params["matrix"], params["diamond"]
+    e = np.where(is_matrix, mat["e_mpa"], dia["e_mpa"]).astype(float)
+    nu = np.where(is_matrix, mat["nu"], dia["nu"]).astype(float)
+    bulk = BulkOperator(mesh, e, nu)
+    itf = params["interface"]
+    law = bilinear_mixed_mode(itf["k_n_per_mm3"], itf["normal_strength_mpa"], itf["shear_strength_mpa"],
+                              itf["g1c_n_per_mm"], itf["g2c_n_per_mm"], itf["bk_eta"])
+    coh = CohesiveOperator(fmesh.interface, law, bulk.ndofs) if fmesh.interface.count else None
+    pins = []
+    centres = sp.pin_centres_mm()
+    r = sp.pin_radius_mm
+    for name, (cx, cy) in centres.items():
+        y_face = sp.height_mm if name == "load" else 0.0
+        nodes, w = fmesh.boundary_nodes(y_face, (cx - r, cx + r))
+        direction = np.array([0.0, -1.0]) if name == "load" else np.zeros(2)
+        pins.append(RigidPin(name, np.array([cx, cy]), r, nodes, w, direction))
+    kp = params["contact"]["penalty_factor"] * mat["e_mpa"] / fmesh.sizes["h_contact"]
+    contact = ContactOperator(pins, mesh.p, kp, bulk.ndofs, smoothing_mm=1e-3 * fmesh.sizes["h_contact"])
+    top, _ = fmesh.boundary_nodes(sp.height_mm)
+    j = top[np.argmin(np.abs(mesh.p[0, top] - sp.midspan_x_mm))]
+    dirichlet = np.array([2 * j])
+    cb = crack_band_exponential(mat["e_mpa"], mat["ft_mpa"], mat["gc_n_per_mm"]) if fracture else None
+    model = Model(bulk=bulk, cohesive=coh, contact=contact, crack_band=cb, matrix_mask=is_matrix,
+                  element_size_mm=fmesh.element_size_mm(), dirichlet_dofs=dirichlet,
+                  dirichlet_values=lambda control: np.zeros(1), solver=solver)
+    return model, fmesh
+
+
+def gauge_nodes(fmesh: FEMMesh, layout: Layout) -> tuple[int, int, int]:
+    """Bottom-face nodes at midspan and at the two support contact points."""
+    sp = layout.specimen
+    bottom, _ = fmesh.boundary_nodes(0.0)
+    x = fmesh.mesh.p[0, bottom]
+    pick = lambda x0: int(bottom[np.argmin(np.abs(x - x0))])  # noqa: E731
+    return pick(sp.midspan_x_mm), pick(sp.support_x_mm[0]), pick(sp.support_x_mm[1])
+
+
+def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool = True, progress: bool = False,
+             on_step=None, max_travel_factor: float = 4.0, drop_fraction: float = 0.5, solver: str = "superlu",
+             fmesh: FEMMesh | None = None, elastic_travel_mm: float | None = None) -> BendResult:
+    """Load the bar by pin travel until the force drops below ``drop_fraction`` of the peak.
+
+    ``fracture=False`` (or ``elastic_travel_mm``): an elastic run to that travel
+    in a few steps (for stiffness checks). ``on_step(k, model, info, record)``
+    is called after every converged step (VTK output).
+    """
+    t_start = time.perf_counter()
+    model, fmesh = build_bend_model(layout, params, resolution, fracture=fracture, fmesh=fmesh, solver=solver)
+    sp = layout.specimen
+    mid, sl, sr = gauge_nodes(fmesh, layout)
+    res = BendResult(model=model, fmesh=fmesh)
+
+    def record(u, info, travel, st):
+        f = float(info["pin_forces"]["load"][1])
+        g = -(u[2 * mid + 1] - 0.5 * (u[2 * sl + 1] + u[2 * sr + 1]))
+        res.travel_mm.append(float(travel))
+        res.gauge_mm.append(float(g))
+        res.line_force_n_per_mm.append(f)
+        res.steps.append(dict(travel_mm=float(travel), iterations=st.iterations, assemble_s=st.assemble_s,
+                              solve_s=st.solve_s, residual=st.residual))
+        return f
+
+    mat = params["matrix"]
+    # elastic estimate of the peak travel: beam-theory force at the matrix strength over the
+    # first step's stiffness (only to size the steps; it never enters a result)
+    f_est = 2.0 * sp.height_mm**2 * mat["ft_mpa"] / (3.0 * sp.span_mm)
+    t0 = 1e-3 * sp.height_mm
+    ok, u, info, st = model.solve_step({"load": t0})
+    if not ok:
+        raise FEMConvergenceError(f"bend: the first (elastic) step at travel {t0} mm did not converge "
+                                  f"(residual {st.residual:.3g})")
+    res.travel_mm.append(0.0), res.gauge_mm.append(0.0), res.line_force_n_per_mm.append(0.0)
+    model.commit(u, info)
+    f0 = record(u, info, t0, st)
+    k0 = f0 / t0
+    if on_step:
+        on_step(len(res.travel_mm) - 1, model, info, res)
+    if elastic_travel_mm is not None or not fracture:
+        target = elastic_travel_mm if elastic_travel_mm is not None else f_est / k0
+        for trav in np.linspace(t0, target, 4)[1:]:
+            ok, u, info, st = model.solve_step({"load": float(trav)}, u0=model.u * (trav / res.travel_mm[-1]))
+            if not ok:
+                raise FEMConvergenceError(f"bend (elastic): step at travel {trav:.4g} mm did not converge")
+            model.commit(u, info)
+            record(u, info, trav, st)
+        res.termination = "elastic"
+        res.wall_s = time.perf_counter() - t_start
+        return res
+
+    travel_peak_est = f_est / k0
+    d_max = travel_peak_est / 12.0
+    d_min = travel_peak_est * 2e-4
+    dstep = d_max
+    travel = t0
+    peak = f0
+    u_prev, travel_prev = np.zeros_like(model.u), 0.0
+    bar = _progress(progress, travel_peak_est)
+    try:
+        while True:
+            trial = travel + dstep
+            # linear extrapolation of the last increment as predictor
+            guess = model.u + (model.u - u_prev) * (dstep / (travel - travel_prev))
+            ok, u, info, st = model.solve_step({"load": trial}, u0=guess)
+            dmg_jump = float(np.max(info["damage"] - model.damage)) if ok else 0.0
+            if ok and dmg_jump > 0.5 and dstep > d_min * 1.01:
+                ok = False  # too much new damage in one step: refine near the peak
+            if not ok:
+                if dstep <= d_min * 1.01:
+                    broken_before = int(np.sum(model.damage > 0.99))
+                    broken_trial = int(np.sum(info["damage"] > 0.99))
+                    if broken_trial > broken_before and peak > 0:
+                        res.termination = "unstable_crack_growth"
+                        break
+                    raise FEMConvergenceError(
+                        f"bend: load step at pin travel {trial:.5g} mm did not converge at the smallest step "
+                        f"{dstep:.3g} mm (relative residual {st.residual:.3g} after {st.iterations} iterations); "
+                        "no unstable crack growth was under way, so this is a numerical failure"
+                    )
+                dstep = max(0.5 * dstep, d_min)
+                continue
+            u_prev, travel_prev = model.u, travel
+            model.commit(u, info)
+            travel = trial
+            f = record(u, info, travel, st)
+            if on_step:
+                on_step(len(res.travel_mm) - 1, model, info, res)
+            if bar is not None:
+                bar.update(max(0.0, min(travel, bar.total) - bar.n))
+                bar.set_postfix(force=f"{f:.4g} N/mm", it=st.iterations)
+            peak = max(peak, f)
+            if f < drop_fraction * peak:
+                res.termination = "force_drop"
+                break
+            if travel > max_travel_factor * travel_peak_est:
+                raise FEMConvergenceError(
+                    f"bend: no peak up to pin travel {travel:.4g} mm ({max_travel_factor} x the elastic estimate "
+                    f"{travel_peak_est:.4g} mm); check the strengths"
+                )
+            if st.iterations <= 6 and dmg_jump < 0.1:
+                dstep = min(1.5 * dstep, d_max)
+            elif st.iterations > 15 or dmg_jump > 0.25:
+                dstep = max(0.5 * dstep, d_min)
+    finally:
+        if bar is not None:
+            bar.close()
+    res.wall_s = time.perf_counter() - t_start
+    return res
+
+
+def _progress(progress: bool, total: float):
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="mm", desc="fem bend", bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} mm {postfix}")
+
+
+def initial_stiffness(travel: list, force: list, lo: float = 0.1, hi: float = 0.4) -> float:
+    """Secant slope between lo and hi times the peak force (N/mm per mm), from linear interpolation.
+
+    The first points include the contact settling (Hertz); the secant between
+    10 and 40 % of the peak reads the elastic bar.
+    """
+    t = np.asarray(travel, float)
+    f = np.asarray(force, float)
+    k = int(np.argmax(f))
+    t, f = t[: k + 1], f[: k + 1]
+    fp = f[-1]
+    if k < 1:
+        raise ValueError("initial_stiffness: need at least two points before the peak")
+    a = np.interp(lo * fp, f, t)
+    b = np.interp(hi * fp, f, t)
+    return float((hi - lo) * fp / (b - a))

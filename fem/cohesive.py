@@ -1,0 +1,90 @@
+"""Zero-thickness cohesive elements on the diamond/matrix boundaries.
+
+Each 4-node interface element (matrix facet m0-m1 and its grain-side copy
+g0-g1, see :mod:`fem.mesh`) is integrated with nodal (Lobatto, 2-point
+trapezoidal) quadrature: one integration point at each coincident node pair,
+weight L/2. Nodal integration decouples the node pairs and avoids the
+spurious traction oscillations of Gauss integration under a stiff penalty
+(Schellekens & de Borst 1993, IJNME 36:43).
+
+Separation at an integration point: Delta = u_matrix - u_grain; with n the
+outward normal of the grain (into the matrix) and t = (-n_y, n_x),
+delta_n = Delta . n (> 0 opens), delta_s = Delta . t. The law (a
+:class:`fem.models.BilinearMixedMode`) gives the tractions; this module only
+assembles
+
+    f_m = w T,  f_g = -w T,  K = w [[k, -k], [-k, k]],  k = kn n n^T + ks t t^T
+
+with scipy.sparse. Units: mm, N, MPa; forces per mm of thickness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .mesh import Interface
+
+
+@dataclass
+class CohesiveState:
+    """Per integration point (2 per element, ordered [element k node 0, element k node 1] as rows)."""
+
+    damage: np.ndarray  # (n_el, 2)
+    delta_n: np.ndarray
+    delta_s: np.ndarray
+    t_n: np.ndarray
+    t_s: np.ndarray
+
+
+class CohesiveOperator:
+    def __init__(self, interface: Interface, law, ndofs: int):
+        self.itf = interface
+        self.law = law
+        self.ndofs = ndofs
+        n = interface.normal  # (n_el, 2)
+        self.n = np.repeat(n[:, None, :], 2, axis=1)  # (n_el, 2, 2) per ip
+        self.t = np.stack((-self.n[..., 1], self.n[..., 0]), axis=-1)
+        self.w = np.repeat(0.5 * interface.length_mm[:, None], 2, axis=1)
+        m = interface.nodes[:, :2]
+        g = interface.nodes[:, 2:]
+        self.m, self.g = m, g
+        # DOFs per ip: (mx, my, gx, gy)
+        self.dofs = np.stack((2 * m, 2 * m + 1, 2 * g, 2 * g + 1), axis=-1)  # (n_el, 2, 4)
+
+    def initial_damage(self) -> np.ndarray:
+        return np.zeros((self.itf.count, 2))
+
+    def evaluate(self, u: np.ndarray, damage_old: np.ndarray):
+        """Residual contribution, tangent (secant) and the trial state at displacement u."""
+        ux, uy = u[0::2], u[1::2]
+        jx = ux[self.m] - ux[self.g]
+        jy = uy[self.m] - uy[self.g]
+        dn = jx * self.n[..., 0] + jy * self.n[..., 1]
+        ds = jx * self.t[..., 0] + jy * self.t[..., 1]
+        tn, ts, d, kn, ks = self.law.traction(dn, ds, damage_old)
+        tx = tn * self.n[..., 0] + ts * self.t[..., 0]
+        ty = tn * self.n[..., 1] + ts * self.t[..., 1]
+        w = self.w
+        fvec = np.stack((w * tx, w * ty, -w * tx, -w * ty), axis=-1)
+        r = np.bincount(self.dofs.ravel(), weights=fvec.ravel(), minlength=self.ndofs)
+        nx, ny, tx_, ty_ = self.n[..., 0], self.n[..., 1], self.t[..., 0], self.t[..., 1]
+        kxx = w * (kn * nx * nx + ks * tx_ * tx_)
+        kxy = w * (kn * nx * ny + ks * tx_ * ty_)
+        kyy = w * (kn * ny * ny + ks * ty_ * ty_)
+        k2 = np.stack((np.stack((kxx, kxy), -1), np.stack((kxy, kyy), -1)), -2)  # (n_el, 2, 2, 2)
+        k4 = np.concatenate((np.concatenate((k2, -k2), -1), np.concatenate((-k2, k2), -1)), -2)
+        rows = np.repeat(self.dofs[..., :, None], 4, axis=-1)
+        cols = np.repeat(self.dofs[..., None, :], 4, axis=-2)
+        k = sp.csr_matrix((k4.ravel(), (rows.ravel(), cols.ravel())), shape=(self.ndofs, self.ndofs))
+        return r, k, CohesiveState(d, dn, ds, tn, ts)
+
+    def debonded_grains(self, damage: np.ndarray, threshold: float = 0.999, fraction: float = 0.5) -> list[int]:
+        """Grains whose interface is broken (D >= threshold) over more than ``fraction`` of its length."""
+        broken_len = (damage >= threshold).mean(axis=1) * self.itf.length_mm
+        grains = self.itf.grain
+        tot = np.bincount(grains, weights=self.itf.length_mm)
+        brk = np.bincount(grains, weights=broken_len, minlength=tot.size)
+        return [int(i) for i in np.flatnonzero((tot > 0) & (brk > fraction * tot))]

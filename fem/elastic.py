@@ -1,0 +1,78 @@
+"""Bulk stiffness with cached element matrices and a fixed CSR pattern.
+
+P1 triangles (skfem ``ElementVector(ElementTriP1())``), plane stress. The
+element matrices of the undamaged material are computed once by skfem
+(``BilinearForm.elemental``); a damage field d_e rescales them, and the
+global CSR matrix is rebuilt by one ``np.bincount`` into the fixed pattern
+(DESIGN.md: 0.22 s for 200k DOFs instead of 1.2-2.4 s for a fresh assembly).
+
+Units: mm, N, MPa.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from skfem import Basis, ElementTriP1, ElementVector
+
+from .models import elasticity_form, plane_stress_lame
+
+
+class BulkOperator:
+    """K(d) = sum_e (1 - d_e) K_e and element strains/stresses of a P1 plane-stress mesh.
+
+    ``e_mpa``, ``nu``: per-element arrays (matrix and diamond values).
+    DOF numbering is skfem's: node i has DOFs (2 i, 2 i + 1).
+    """
+
+    def __init__(self, mesh, e_mpa: np.ndarray, nu: np.ndarray):
+        self.mesh = mesh
+        self.basis = Basis(mesh, ElementVector(ElementTriP1()), intorder=1)
+        self.ndofs = self.basis.N
+        nqp = self.basis.X.shape[-1]
+        lam, mu = plane_stress_lame(np.asarray(e_mpa, float), np.asarray(nu, float))
+        coo = elasticity_form.elemental(self.basis, lam=np.repeat(lam[:, None], nqp, 1),
+                                        mu=np.repeat(mu[:, None], nqp, 1))
+        nt = mesh.t.shape[1]
+        self._data = coo.data
+        self._elem = np.tile(np.arange(nt), coo.data.size // nt)
+        rows, cols = coo.indices
+        key = rows.astype(np.int64) * self.ndofs + cols
+        ukey, self._inv = np.unique(key, return_inverse=True)
+        r = (ukey // self.ndofs).astype(np.int32)
+        self._indices = (ukey % self.ndofs).astype(np.int32)
+        self._indptr = np.searchsorted(r, np.arange(self.ndofs + 1)).astype(np.int32)
+        self._nnz = ukey.size
+        # strain-displacement per element: eps = B_e u_e, with u_e the 6 element DOFs
+        sb = Basis(mesh, ElementTriP1(), intorder=1)
+        g = np.stack([sb.basis[i][0].grad[:, :, 0] for i in range(3)], axis=-1)  # (2, nt, 3)
+        self.element_dofs = self.basis.element_dofs.T  # (nt, 6) in skfem order
+        dofs_x = self.basis.nodal_dofs[0][mesh.t].T  # (nt, 3)
+        dofs_y = self.basis.nodal_dofs[1][mesh.t].T
+        self._dx, self._dy = dofs_x, dofs_y
+        self._gx, self._gy = g[0], g[1]  # (nt, 3)
+        self._e = np.asarray(e_mpa, float)
+        self._nu = np.asarray(nu, float)
+
+    def stiffness(self, damage: np.ndarray | None = None) -> sp.csr_matrix:
+        data = self._data if damage is None else self._data * (1.0 - damage[self._elem])
+        vals = np.bincount(self._inv, weights=data, minlength=self._nnz)
+        return sp.csr_matrix((vals, self._indices, self._indptr), shape=(self.ndofs, self.ndofs))
+
+    def strain(self, u: np.ndarray) -> np.ndarray:
+        """(nt, 3) element strains (exx, eyy, 2 exy)."""
+        ux, uy = u[self._dx], u[self._dy]
+        exx = np.sum(self._gx * ux, axis=1)
+        eyy = np.sum(self._gy * uy, axis=1)
+        gxy = np.sum(self._gy * ux + self._gx * uy, axis=1)
+        return np.column_stack((exx, eyy, gxy))
+
+    def stress(self, u: np.ndarray, damage: np.ndarray | None = None) -> np.ndarray:
+        """(nt, 3) element stresses (sxx, syy, sxy) in MPa; effective if damage is None."""
+        eps = self.strain(u)
+        f = self._e / (1.0 - self._nu**2)
+        sxx = f * (eps[:, 0] + self._nu * eps[:, 1])
+        syy = f * (eps[:, 1] + self._nu * eps[:, 0])
+        sxy = f * 0.5 * (1.0 - self._nu) * eps[:, 2]
+        s = np.column_stack((sxx, syy, sxy))
+        return s if damage is None else s * (1.0 - damage)[:, None]

@@ -1,0 +1,188 @@
+"""Material laws as small functions and factories (scikit-fem style).
+
+Units: mm, N, MPa (= N/mm^2); energies per area in N/mm (= kJ/m^2);
+cohesive penalty stiffness in N/mm^3. The solver loop never sees a formula:
+it calls the callables these factories return.
+
+- :func:`plane_stress_matrix`: the 3 x 3 plane-stress elasticity matrix.
+- :func:`elasticity_form`: the skfem bilinear form with element-wise E, nu.
+- :func:`rankine_equivalent_strain`: <sigma_1> / E of the effective stress.
+- :func:`crack_band_exponential`: crack-band damage with exponential
+  softening (Bazant & Oh 1983, Mater. Struct. 16:155; Jirasek & Bauer 2012,
+  Comput. Struct. 110:1 for the element-size scaling).
+- :func:`bilinear_mixed_mode`: the cohesive traction-separation law of
+  Camanho & Davila (2002, NASA/TM-2002-211737), bilinear, with the
+  Benzeggagh-Kenane (1996, Compos. Sci. Technol. 56:439) mixed-mode energy,
+  irreversible damage and no interpenetration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from skfem import BilinearForm
+from skfem.helpers import ddot, sym_grad, trace, eye
+
+
+# ------------------------------------------------------------------ elastic
+def plane_stress_matrix(e_mpa: float, nu: float) -> np.ndarray:
+    """Voigt plane-stress matrix C (MPa), strain order (exx, eyy, 2 exy).
+
+        C = E / (1 - nu^2) [[1, nu, 0], [nu, 1, 0], [0, 0, (1 - nu) / 2]]
+    """
+    return e_mpa / (1.0 - nu**2) * np.array([[1.0, nu, 0.0], [nu, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - nu)]])
+
+
+def plane_stress_lame(e_mpa, nu):
+    """Lame constants of plane stress: lambda* = E nu / (1 - nu^2), mu = E / (2 (1 + nu))."""
+    return e_mpa * nu / (1.0 - nu**2), e_mpa / (2.0 * (1.0 + nu))
+
+
+@BilinearForm
+def elasticity_form(u, v, w):
+    """sigma(u) : eps(v) with element-wise plane-stress Lame fields w.lam, w.mu (MPa)."""
+    eps_u, eps_v = sym_grad(u), sym_grad(v)
+    sig = 2.0 * w.mu * eps_u + w.lam * eye(trace(eps_u), 2)
+    return ddot(sig, eps_v)
+
+
+# ---------------------------------------------------------- matrix fracture
+def rankine_equivalent_strain(stress_mpa: np.ndarray, e_mpa: float) -> np.ndarray:
+    """Equivalent strain <sigma_1> / E from effective (undamaged) stresses (..., 3) = (sxx, syy, sxy).
+
+    Rankine: only tension damages; sigma_1 the major principal stress.
+    """
+    sxx, syy, sxy = stress_mpa[..., 0], stress_mpa[..., 1], stress_mpa[..., 2]
+    s1 = 0.5 * (sxx + syy) + np.sqrt(0.25 * (sxx - syy) ** 2 + sxy**2)
+    return np.maximum(s1, 0.0) / e_mpa
+
+
+@dataclass(frozen=True)
+class CrackBand:
+    """Crack-band damage with exponential softening, energy regularised by the element width h.
+
+    Uniaxial law: sigma = E eps up to the strength ft at kappa0 = ft / E, then
+    sigma = ft exp(-(kappa - kappa0) / eps_s). The energy dissipated per unit
+    volume is g = ft^2 / (2 E) + ft eps_s; the crack band sets g h = Gc, so
+
+        eps_s(h) = Gc / (ft h) - kappa0 / 2                              (1)
+
+    which needs h < 2 E Gc / ft^2 (else the element snaps back: an error).
+    Damage from the history kappa = max eps_eq:
+
+        d = 1 - (kappa0 / kappa) exp(-(kappa - kappa0) / eps_s),  kappa > kappa0   (2)
+    """
+
+    e_mpa: float
+    ft_mpa: float
+    gc_n_per_mm: float
+    d_max: float = 0.9999
+
+    @property
+    def kappa0(self) -> float:
+        return self.ft_mpa / self.e_mpa
+
+    def max_element_size_mm(self) -> float:
+        return 2.0 * self.e_mpa * self.gc_n_per_mm / self.ft_mpa**2
+
+    def softening_strain(self, h_mm: np.ndarray) -> np.ndarray:
+        h_mm = np.asarray(h_mm, dtype=float)
+        eps_s = self.gc_n_per_mm / (self.ft_mpa * h_mm) - 0.5 * self.kappa0
+        if np.any(eps_s <= 0):
+            raise ValueError(
+                f"crack band: element size up to {float(np.max(h_mm)):.4g} mm exceeds the limit "
+                f"2 E Gc / ft^2 = {self.max_element_size_mm():.4g} mm; refine the mesh where the matrix can crack"
+            )
+        return eps_s
+
+    def damage(self, kappa: np.ndarray, eps_s: np.ndarray) -> np.ndarray:
+        kappa = np.asarray(kappa, dtype=float)
+        k0 = self.kappa0
+        safe = np.maximum(kappa, k0)
+        d = 1.0 - (k0 / safe) * np.exp(-(safe - k0) / eps_s)
+        return np.clip(np.where(kappa > k0, d, 0.0), 0.0, self.d_max)
+
+
+def crack_band_exponential(e_mpa: float, ft_mpa: float, gc_n_per_mm: float) -> CrackBand:
+    """Factory for :class:`CrackBand` (validates the inputs)."""
+    for name, v in (("e_mpa", e_mpa), ("ft_mpa", ft_mpa), ("gc_n_per_mm", gc_n_per_mm)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"crack_band_exponential: {name} = {v!r}; must be > 0")
+    return CrackBand(float(e_mpa), float(ft_mpa), float(gc_n_per_mm))
+
+
+def at1_length_scale_mm(gc_n_per_mm: float, e_mpa: float, sigma_c_mpa: float) -> float:
+    """AT1 phase-field length l = 3 Gc E / (8 sigma_c^2) (Tanne et al. 2018, JMPS 110:80)."""
+    return 3.0 * gc_n_per_mm * e_mpa / (8.0 * sigma_c_mpa**2)
+
+
+# ------------------------------------------------------------------ cohesive
+@dataclass(frozen=True)
+class BilinearMixedMode:
+    """Bilinear mixed-mode cohesive law (Camanho & Davila 2002) with the BK criterion.
+
+    Separations (mm): normal delta_n (> 0 opening), shear delta_s. With one
+    penalty stiffness K (N/mm^3) for both modes, onset separations
+    d_n0 = N / K and d_s0 = S / K (N, S: normal and shear strength, MPa).
+    Mixed-mode ratio B = delta_s^2 / (<delta_n>^2 + delta_s^2); effective
+    separation lam = sqrt(<delta_n>^2 + delta_s^2). BK onset and final
+
+        lam0^2 = d_n0^2 + (d_s0^2 - d_n0^2) B^eta                          (CD 2002, eq. 43)
+        lamf   = 2 / (K lam0) [G_Ic + (G_IIc - G_Ic) B^eta]                (CD 2002, eq. 50)
+
+    and damage D = lamf (lam - lam0) / (lam (lamf - lam0)), clipped to [0, 1],
+    never decreasing (irreversible). Tractions t = (1 - D) K delta, except in
+    closure (delta_n < 0), where t_n = K delta_n undamaged: no interpenetration
+    beyond the penalty. In pure mode I or II the area under the curve is G_Ic or G_IIc.
+    """
+
+    k_n_per_mm3: float
+    normal_strength_mpa: float
+    shear_strength_mpa: float
+    g1c_n_per_mm: float
+    g2c_n_per_mm: float
+    bk_eta: float = 1.45
+
+    def onset_and_final(self, b: np.ndarray):
+        k = self.k_n_per_mm3
+        dn0, ds0 = self.normal_strength_mpa / k, self.shear_strength_mpa / k
+        bn = np.power(b, self.bk_eta)
+        lam0 = np.sqrt(dn0**2 + (ds0**2 - dn0**2) * bn)
+        lamf = 2.0 / (k * lam0) * (self.g1c_n_per_mm + (self.g2c_n_per_mm - self.g1c_n_per_mm) * bn)
+        return lam0, np.maximum(lamf, lam0 * (1.0 + 1e-9))
+
+    def trial_damage(self, delta_n: np.ndarray, delta_s: np.ndarray) -> np.ndarray:
+        dn_pos = np.maximum(delta_n, 0.0)
+        lam2 = dn_pos**2 + delta_s**2
+        lam = np.sqrt(lam2)
+        b = np.divide(delta_s**2, lam2, out=np.zeros_like(lam), where=lam2 > 0)
+        lam0, lamf = self.onset_and_final(b)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = lamf * (lam - lam0) / (lam * (lamf - lam0))
+        return np.clip(np.where(lam > lam0, d, 0.0), 0.0, 1.0)
+
+    def traction(self, delta_n, delta_s, damage_old):
+        """(t_n, t_s, D, k_n_secant, k_s_secant) at the separations, given the committed damage.
+
+        D = max(damage_old, trial damage); the secant stiffnesses are the
+        tangent the solver uses (robust through softening)."""
+        delta_n = np.asarray(delta_n, dtype=float)
+        delta_s = np.asarray(delta_s, dtype=float)
+        d = np.maximum(np.asarray(damage_old, dtype=float), self.trial_damage(delta_n, delta_s))
+        k = self.k_n_per_mm3
+        ks = (1.0 - d) * k
+        kn = np.where(delta_n > 0, ks, k)
+        return kn * delta_n, ks * delta_s, d, kn, ks
+
+
+def bilinear_mixed_mode(k_n_per_mm3, normal_strength_mpa, shear_strength_mpa, g1c_n_per_mm, g2c_n_per_mm,
+                        bk_eta=1.45) -> BilinearMixedMode:
+    """Factory for :class:`BilinearMixedMode`; BK exponent 1.45 is Camanho & Davila's default."""
+    vals = dict(k_n_per_mm3=k_n_per_mm3, normal_strength_mpa=normal_strength_mpa,
+                shear_strength_mpa=shear_strength_mpa, g1c_n_per_mm=g1c_n_per_mm, g2c_n_per_mm=g2c_n_per_mm,
+                bk_eta=bk_eta)
+    for name, v in vals.items():
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"bilinear_mixed_mode: {name} = {v!r}; must be > 0")
+    return BilinearMixedMode(**{k: float(v) for k, v in vals.items()})
