@@ -215,7 +215,7 @@ class Simulation:
                           self.crel, self.f, self.tq, self.x_ref, self.acc)
             self.step += got
             done += got
-        self.check()
+            self.check()
 
     def check(self):
         """Raise DemInstabilityError on non-finite state, energy created, or escaping particles."""

@@ -73,11 +73,13 @@ def kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt):
         e = 0.0
         for k in range(2):
             fd = _damped(f[p, k], v[p, k], alpha)
-            e += abs(fd - f[p, k]) * abs(v[p, k])
-            v[p, k] += half_dt * fd * inv_m[p]
+            dv = half_dt * fd * inv_m[p]
+            e += abs(fd - f[p, k]) * abs(v[p, k] + 0.5 * dv)     # damping power at the mid-kick velocity
+            v[p, k] += dv
         md = _damped(tq[p], w[p], alpha)
-        e += abs(md - tq[p]) * abs(w[p])
-        w[p] += half_dt * md * inv_i[p]
+        dw = half_dt * md * inv_i[p]
+        e += abs(md - tq[p]) * abs(w[p] + 0.5 * dw)
+        w[p] += dw
         damp += e * half_dt
     return damp
 

@@ -170,3 +170,23 @@ def params_hash(level_block: dict) -> str:
 def family_table(level_block: dict) -> np.ndarray:
     """(3, len(TABLE_COLUMNS)) float64 table the kernels index by family id."""
     return np.array([[level_block[f][c] for c in TABLE_COLUMNS] for f in FAMILIES], dtype=np.float64)
+
+
+UNBREAKABLE_PA = 1e30
+
+
+def unbreakable_level(level_block: dict) -> dict:
+    """A copy of one level with every non-zero strength set to 1e30 Pa (elastic runs)."""
+    lv = copy.deepcopy(level_block)
+    for fam in FAMILIES:
+        for k in ("pb_tensile_pa", "pb_shear_pa", "cb_tensile_pa", "cb_shear_pa"):
+            if lv[fam][k] > 0:
+                lv[fam][k] = UNBREAKABLE_PA
+    return lv
+
+
+def unbreakable(doc: dict) -> dict:
+    """A copy of a parameter document with all levels unbreakable."""
+    out = copy.deepcopy(doc)
+    out["levels"] = {k: unbreakable_level(v) for k, v in doc["levels"].items()}
+    return out
