@@ -149,6 +149,11 @@ class Layout:
 
     # --------------------------------------------------------------- derived
     @property
+    def label(self) -> str:
+        """What a result record calls this layout: its catalogue name, else its spec, else 'custom'."""
+        return self.name or self.spec or "custom"
+
+    @property
     def count(self) -> int:
         return len(self.grains)
 
