@@ -196,10 +196,12 @@ class Simulation:
             numba.set_num_threads(before)
 
     def _run_steps(self, nsteps, chunk):
+        self._last_steps = nsteps
         if self.step == 0 and not self._started:
             self._started = True
             self.initial_energy = self.strain_energy() + self.kinetic_energy()
         done = 0
+        self.wsum = np.zeros_like(self.wforce)
         while done < nsteps:
             k = min(chunk, nsteps - done)
             wall_travel = float(np.max(np.abs(self.wvel)) * k * self.dt) if len(self.wvel) else 0.0
@@ -212,7 +214,7 @@ class Simulation:
                           self.ci, self.cj, self.cfs, self.cforce, self.ctorque, self.cptr, self.cpair, self.cside,
                           self.wtype, self.wgeo, self.wvel, self.wkn, self.wptr, self.widx, self.wforce,
                           self.cx, self.cv, self.cth, self.cw, self.c_inv_m, self.c_inv_i, self.cptr_c, self.cmem,
-                          self.crel, self.f, self.tq, self.x_ref, self.acc)
+                          self.crel, self.f, self.tq, self.x_ref, self.acc, self.wsum)
             self.step += got
             done += got
             self.check()
@@ -251,6 +253,8 @@ class Simulation:
                 f"energy is being created, the run is unstable (dt = {self.dt:.3e} s, dt_crit = {self.dt_crit:.3e} s)")
 
     initial_energy = 0.0
+    _last_steps = 0
+    wsum = np.zeros((0, 2))
     ejected = 0
     _started = False
 
@@ -276,7 +280,8 @@ class Simulation:
         return np.nonzero(self.brk_step >= 0)[0]
 
     def wall_force(self, k) -> np.ndarray:
-        return self.wforce[k].copy()
+        """Reaction on wall k (N per m), averaged over the steps of the last run_steps call."""
+        return self.wsum[k] / max(self._last_steps, 1)
 
     def place_clumps(self):
         place_clump_members(self.cx, self.cv, self.cth, self.cw, self.cptr_c, self.cmem, self.crel, self.x, self.v,

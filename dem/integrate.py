@@ -140,11 +140,12 @@ def advance(nsteps, dt, alpha, step0, half_skin,
             ci, cj, cfs, cforce, ctorque, cptr, cpair, cside,
             wtype, wgeo, wvel, wkn, wptr, widx, wforce,
             cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel,
-            f, tq, x_ref, acc):
+            f, tq, x_ref, acc, wsum):
     """Run up to nsteps velocity-Verlet steps; stop early (return the count) when a particle
     has moved half_skin since the contact list was built, or a position is not finite.
 
-    acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m)."""
+    acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
+    wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
     half_dt = 0.5 * dt
     nw = wtype.shape[0]
     wold = np.empty((nw, 2))
@@ -170,6 +171,8 @@ def advance(nsteps, dt, alpha, step0, half_skin,
                        ci, cj, cfs, cforce, ctorque, cptr, cpair, cside, wtype, wgeo, wkn, wptr, widx, wforce,
                        f, tq)
         for wl in range(nw):
+            wsum[wl, 0] += wforce[wl, 0]
+            wsum[wl, 1] += wforce[wl, 1]
             # trapezoidal work of the wall on the particles: -(reaction) . v_wall dt
             acc[1] -= 0.5 * ((wold[wl, 0] + wforce[wl, 0]) * wvel[wl, 0]
                              + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt

@@ -35,7 +35,7 @@ class BendProtocol:
     velocity_m_s: float = 0.5
     ramp_s: float = 1e-4
     drop_fraction: float = 0.7
-    max_travel_mm: float = 3.0
+    max_travel_mm: float = 6.0
     record_every: int = 200
     frames: int = 20           # VTK frames over the run (if a frame callback is given)
 
@@ -76,7 +76,7 @@ def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool =
         sim.run_steps(p.record_every)
         t = sim.step * sim.dt
         d = y_pin0 - sim.wgeo[k_load, 1]
-        fy = sim.wforce[k_load, 1]            # reaction on the loading pin (N per m), > 0 pushing it up
+        fy = sim.wall_force(k_load)[1]        # reaction on the loading pin (N per m, chunk mean), > 0 up
         uy = sim.x[:, 1] - sim.x0[:, 1]
         gz = float(np.mean(uy[g_sup]) - np.mean(uy[g_mid])) if len(g_mid) and len(g_sup) else float("nan")
         travel.append(d)

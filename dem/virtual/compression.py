@@ -55,7 +55,7 @@ def run_compression(sim, protocol: CompressionProtocol | None = None, progress: 
         sim.run_steps(p.record_every)
         t = sim.step * sim.dt
         e_ax = (y0 - sim.wgeo[k_top, 1]) / height
-        s_ax = sim.wforce[k_top, 1] / width                 # reaction pushes the top platen up: > 0
+        s_ax = sim.wall_force(k_top)[1] / width                 # reaction pushes the top platen up: > 0
         wnow = np.mean(sim.x[right, 0]) - np.mean(sim.x[left, 0])
         w0 = np.mean(sim.x0[right, 0]) - np.mean(sim.x0[left, 0])
         strain.append(e_ax)

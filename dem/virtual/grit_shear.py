@@ -69,7 +69,7 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
         sim.run_steps(p.record_every)
         t = sim.step * sim.dt
         d = sim.wgeo[k, 0] - x_start
-        fx = -sim.wforce[k, 0]
+        fx = -sim.wall_force(k)[0]
         travel.append(d)
         force.append(fx)
         if frame is not None and sim.step >= next_frame:

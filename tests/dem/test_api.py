@@ -1,0 +1,73 @@
+"""dem.api: input checks before expensive work, records, same seed -> same result."""
+
+import copy
+import json
+
+import pytest
+
+from cases import ResultRecord
+from dem import params as P
+from dem.api import run
+from dem.virtual.compression import CompressionProtocol
+
+
+def test_unknown_resolution_is_a_clear_value_error(start_params):
+    with pytest.raises(ValueError, match=r"resolution = 'ultra'.*allowed \['coarse', 'default', 'fine'\]"):
+        run("matrix", resolution="ultra", params=start_params)
+
+
+def test_unknown_test_is_a_clear_value_error(start_params):
+    with pytest.raises(ValueError, match=r"test = 'torsion'"):
+        run("matrix", test="torsion", params=start_params)
+
+
+def test_params_missing_field_names_it(start_params, tmp_path):
+    doc = copy.deepcopy(start_params)
+    del doc["levels"]["coarse"]["boundary"]["pb_shear_pa"]
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"params.levels.coarse.boundary.pb_shear_pa: missing"):
+        run("matrix", params=str(path))
+
+
+def test_params_bad_value_names_field_value_and_allowed(start_params):
+    doc = copy.deepcopy(start_params)
+    doc["levels"]["coarse"]["matrix"]["friction"] = -1
+    with pytest.raises(ValueError, match=r"matrix.friction = -1: allowed >= 0"):
+        run("matrix", params=doc)
+
+
+def test_level_missing_from_file(start_params):
+    doc = copy.deepcopy(start_params)
+    del doc["levels"]["fine"]
+    with pytest.raises(ValueError, match=r"params.levels.fine: missing"):
+        run("matrix", resolution="fine", params=doc)
+
+
+def test_grit_shear_needs_a_grit_layout(start_params):
+    with pytest.raises(ValueError, match="grit layout"):
+        run("conc-50", test="grit_shear", params=start_params)
+
+
+def test_shipped_default_file_was_written_by_calibrate():
+    doc, source = P.load(None, level="coarse")
+    assert doc["provenance"]["written_by"] == "dem.calibrate.calibrate"
+    assert "history" in doc["provenance"]
+
+
+def _small_compression(params, seed, tmp_path=None):
+    return run("matrix", test="compression", params=params, seed=seed, progress=False, vtk=tmp_path is not None,
+               out_dir=tmp_path, protocol=CompressionProtocol(side_mm=3.0, max_strain=0.05))
+
+
+def test_same_seed_same_result_and_record_round_trip(start_params, tmp_path):
+    a = _small_compression(start_params, 3, tmp_path)
+    b = _small_compression(start_params, 3)
+    c = _small_compression(start_params, 4)
+    assert a.force_n == b.force_n and a.ucs_mpa == b.ucs_mpa
+    assert a.force_n != c.force_n
+    rec = ResultRecord.load(tmp_path / "result.json")
+    assert rec.solver == "dem" and rec.test == "compression" and rec.e_gpa == a.e_gpa
+    assert rec.params_hash == P.params_hash(start_params["levels"]["coarse"])
+    assert (tmp_path / "dem_compression_particles.pvd").is_file()
+    assert any(tmp_path.glob("dem_compression_bonds_*.vtp"))

@@ -1,0 +1,66 @@
+"""Packing reproducibility and quality; cell-list detection against brute force."""
+
+import numpy as np
+import pytest
+
+from cases import get_layout
+from dem.bonds import particle_csr
+from dem.contacts import find_pairs
+from dem.model import build_model
+from dem.packing import pack_box
+
+
+def test_packing_reproducible_by_seed_and_seed_matters():
+    a = pack_box(3e-3, 2e-3, 1e-4, 1.66, seed=4)
+    b = pack_box(3e-3, 2e-3, 1e-4, 1.66, seed=4)
+    c = pack_box(3e-3, 2e-3, 1e-4, 1.66, seed=5)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.r, b.r)
+    assert not np.array_equal(a.x, c.x)
+
+
+def test_packing_quality_coarse_bar():
+    """Overlaps below 1 % of r_min, discs inside the box, porosity 0.17-0.20, coordination 3.5-4.5
+    (measured for the coarse 30 x 6 mm bar, seed 0: porosity 0.181, coordination 3.97)."""
+    m = build_model(get_layout("matrix"), "coarse", seed=0)
+    st = m.stats
+    assert 0.17 < st["porosity"] < 0.20
+    assert 3.5 < st["coordination"] < 4.5
+    assert np.all(m.x - m.r[:, None] >= -1e-2 * m.r.min()[None])
+    d = np.hypot(*(m.x[m.bj] - m.x[m.bi]).T)
+    assert np.all(m.r[m.bi] + m.r[m.bj] - d < 1.01e-2 * m.r.min())
+
+
+def test_grains_become_clumps_and_boundary_bonds():
+    lay = get_layout("conc-50")
+    m = build_model(lay, "coarse", seed=0)
+    assert m.stats["grains_without_discs"] == 0
+    assert len(m.clump_grain) == len(lay.grains)
+    # no bond inside one clump; grain/matrix bonds are boundary (family 2)
+    assert not np.any((m.body[m.bi] >= 0) & (m.body[m.bi] == m.body[m.bj]))
+    gm = (m.grain[m.bi] >= 0) != (m.grain[m.bj] >= 0)
+    assert np.all(m.bfam[gm] == 2)
+    assert np.all(m.bfam[(m.grain[m.bi] < 0) & (m.grain[m.bj] < 0)] == 0)
+
+
+def test_cell_list_finds_every_unbonded_pair():
+    rng = np.random.default_rng(2)
+    n = 400
+    x = rng.uniform(0, 2e-3, (n, 2))
+    r = rng.uniform(4e-5, 7e-5, n)
+    skin = 1e-5
+    bi = np.array([0, 5], np.int64)
+    bj = np.array([1, 9], np.int64)
+    bptr, bpair, _ = particle_csr(n, bi, bj)
+    ci, cj, cfs, ptr = find_pairs(x, r, skin, -np.ones(n, np.int64), bptr, bpair, bi, bj,
+                                  np.zeros(n + 1, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    found = set(zip(ci.tolist(), cj.tolist()))
+    brute = set()
+    for i in range(n):
+        for j in range(i + 1, n):
+            if np.hypot(*(x[j] - x[i])) < r[i] + r[j] + skin and (i, j) not in {(0, 1), (5, 9)}:
+                brute.add((i, j))
+    assert found == brute
+    # shear forces carried over on rebuild
+    cfs[:] = np.arange(len(cfs))
+    ci2, cj2, cfs2, _ = find_pairs(x, r, skin, -np.ones(n, np.int64), bptr, bpair, bi, bj, ptr, cj, cfs)
+    assert np.array_equal(cfs2, cfs)
