@@ -9,7 +9,8 @@ we check the rate independence instead). The block's bottom and side discs
 
 Critical force: the force at the first drop (interfacial debonding), not the
 maximum: the running maximum at the first moment the force falls more than
-``drop`` (5 %) below it after a boundary bond has broken. 3D force = line
+``drop`` (5 %) below it after a boundary bond has lost its contact bond or
+its parallel bond. 3D force = line
 force (N/mm) x ``specimen.thickness_mm`` (the grain width, cases.generators.grit).
 """
 
@@ -54,6 +55,7 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
     x_start = float(np.min(x0[near, 0] - sim.r[near])) - rt - 0.2 * rm
     k = sim.add_circle_wall("tool", (x_start, y_tool), rt)
     bnd = np.nonzero(sim.bfam == 2)[0]
+    cb0 = sim.cb_ok[bnd].copy()
     travel, force = [0.0], [0.0]
     running, critical, peak = 0.0, None, 0.0
     t = 0.0
@@ -80,7 +82,8 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
             bar.refresh()
         running = max(running, fx)
         peak = max(peak, fx)
-        if critical is None and fx < (1 - p.drop) * running and np.any(sim.brk_step[bnd] >= 0):
+        damaged = np.any((sim.pb_ok[bnd] == 0) | (sim.cb_ok[bnd] < cb0))
+        if critical is None and fx < (1 - p.drop) * running and damaged:
             critical = running
         if (critical is not None and fx < p.stop_fraction * peak) or d >= p.max_travel_mm * MM:
             break
