@@ -220,8 +220,9 @@ def particle_csr(n: int, pi: np.ndarray, pj: np.ndarray):
 
 
 @njit(cache=True, parallel=True)
-def gather(n, ptr, pair, side, pforce, ptorque, f, tq):
-    """Add each particle's pair forces and torques into f, tq (no write races: one particle per thread)."""
+def gather(n, ptr, pair, side, pforce, ptorque, f, tq, add):
+    """Sum each particle's pair forces and torques into f, tq (add) or overwrite them (not add);
+    no write races: one particle per thread."""
     for p in prange(n):
         fx = 0.0
         fy = 0.0
@@ -236,6 +237,11 @@ def gather(n, ptr, pair, side, pforce, ptorque, f, tq):
                 fx -= pforce[b, 0]
                 fy -= pforce[b, 1]
                 t += ptorque[b, 0]
-        f[p, 0] += fx
-        f[p, 1] += fy
-        tq[p] += t
+        if add:
+            f[p, 0] += fx
+            f[p, 1] += fy
+            tq[p] += t
+        else:
+            f[p, 0] = fx
+            f[p, 1] = fy
+            tq[p] = t

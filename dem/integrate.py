@@ -43,14 +43,12 @@ def compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_
     """All forces and torques on all particles at the current state: one parallel loop over
     pairs writes per-pair forces, then each particle gathers its own (no write races)."""
     n = x.shape[0]
-    f[:] = 0.0
-    tq[:] = 0.0
     bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
                 bforce, btorque, brk_step, brk_mode, brk_xy, released)
-    gather(n, bptr, bpair, bside, bforce, btorque, f, tq)
+    gather(n, bptr, bpair, bside, bforce, btorque, f, tq, False)     # assigns: no zeroing pass
     if ci.shape[0] > 0:
         contact_forces(x, v, w, r, pfam, ci, cj, cfs, table, dt, cforce, ctorque)
-        gather(n, cptr, cpair, cside, cforce, ctorque, f, tq)
+        gather(n, cptr, cpair, cside, cforce, ctorque, f, tq, True)
     wall_forces(x, r, wtype, wgeo, wkn, wptr, widx, f, wforce)
 
 
@@ -150,17 +148,13 @@ def advance(nsteps, dt, alpha, step0, half_skin,
     nw = wtype.shape[0]
     wold = np.empty((nw, 2))
     lim2 = half_skin * half_skin
+    has_clumps = cx.shape[0] > 0
+    # first half kick and drift of step 0 (forces f, tq are those of the current state)
+    acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
+    if has_clumps:
+        acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+        drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
     for s in range(nsteps):
-        acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
-        if cx.shape[0] > 0:
-            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-        drift(x, th, v, w, active, dt)
-        if cx.shape[0] > 0:
-            for c in range(cx.shape[0]):
-                cx[c, 0] += dt * cv[c, 0]
-                cx[c, 1] += dt * cv[c, 1]
-                cth[c] += dt * cw[c]
-            place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
         for wl in range(nw):
             wgeo[wl, 0] += dt * wvel[wl, 0]
             wgeo[wl, 1] += dt * wvel[wl, 1]
@@ -176,16 +170,77 @@ def advance(nsteps, dt, alpha, step0, half_skin,
             # trapezoidal work of the wall on the particles: -(reaction) . v_wall dt
             acc[1] -= 0.5 * ((wold[wl, 0] + wforce[wl, 0]) * wvel[wl, 0]
                              + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
-        acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
-        if cx.shape[0] > 0:
-            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-            place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
-        if (s & 15) == 15:
+        last = s == nsteps - 1
+        if not last and (s & 15) == 15:
             for p in range(x.shape[0]):
                 d2 = (x[p, 0] - x_ref[p, 0]) ** 2 + (x[p, 1] - x_ref[p, 1]) ** 2
                 if not (d2 <= lim2):
-                    return s + 1
+                    last = True
+                    break
+        if last:
+            # second half kick only: the state is left on-step (x_n, v_n)
+            acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
+            if has_clumps:
+                acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+            return s + 1
+        # second half kick of this step, first half kick and drift of the next, in one pass
+        acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, True)
+        if has_clumps:
+            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+            drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
     return nsteps
+
+
+@njit(cache=True, parallel=True)
+def kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, two_kicks):
+    """[Second half kick of step n, if two_kicks], first half kick of step n+1, drift; one pass.
+
+    Each half kick damps with the sign of the velocity it starts from. Returns the damping work."""
+    damp = 0.0
+    for p in prange(v.shape[0]):
+        if active[p] == 0:
+            continue
+        e = 0.0
+        for k in range(2):
+            fk = f[p, k]
+            vk = v[p, k]
+            if two_kicks:
+                fd = _damped(fk, vk, alpha)
+                dv = half_dt * fd * inv_m[p]
+                e += abs(fd - fk) * abs(vk + 0.5 * dv)
+                vk += dv
+            fd = _damped(fk, vk, alpha)
+            dv = half_dt * fd * inv_m[p]
+            e += abs(fd - fk) * abs(vk + 0.5 * dv)
+            vk += dv
+            v[p, k] = vk
+            x[p, k] += dt * vk
+        mk = tq[p]
+        wk = w[p]
+        if two_kicks:
+            md = _damped(mk, wk, alpha)
+            dw = half_dt * md * inv_i[p]
+            e += abs(md - mk) * abs(wk + 0.5 * dw)
+            wk += dw
+        md = _damped(mk, wk, alpha)
+        dw = half_dt * md * inv_i[p]
+        e += abs(md - mk) * abs(wk + 0.5 * dw)
+        wk += dw
+        w[p] = wk
+        th[p] += dt * wk
+        damp += e * half_dt
+    return damp
+
+
+@njit(cache=True)
+def drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt):
+    for c in range(cx.shape[0]):
+        cx[c, 0] += dt * cv[c, 0]
+        cx[c, 1] += dt * cv[c, 1]
+        cth[c] += dt * cw[c]
+    place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
 
 
 @njit(cache=True)
