@@ -133,12 +133,12 @@ def pack_box(width_m: float, height_m: float, mean_radius_m: float, radius_ratio
     if not (radius_ratio >= 1.0):
         raise ValueError(f"radius_ratio = {radius_ratio!r}: allowed >= 1")
     # small boxes jam earlier (wall effect): step the fraction down until the overlaps go
-    for attempt in range(6):
+    for attempt in range(10):
         try:
             return _pack_once(width_m, height_m, mean_radius_m, radius_ratio, seed, solid_fraction - 0.01 * attempt,
                               max_iter)
         except ValueError:
-            if attempt == 5:
+            if attempt == 9:
                 raise
 
 
