@@ -20,6 +20,7 @@ midspan gauge (bottom-face deflection at midspan relative to the supports).
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -35,6 +36,8 @@ from .errors import FEMConvergenceError
 from .mesh import FEMMesh, build_mesh
 from .models import bilinear_mixed_mode, crack_band_exponential
 from .solve import Model
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -99,7 +102,8 @@ def gauge_nodes(fmesh: FEMMesh, layout: Layout) -> tuple[int, int, int]:
 
 def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool = True, progress: bool = False,
              on_step=None, max_travel_factor: float = 4.0, drop_fraction: float = 0.5, solver: str = "superlu",
-             fmesh: FEMMesh | None = None, elastic_travel_mm: float | None = None) -> BendResult:
+             fmesh: FEMMesh | None = None, elastic_travel_mm: float | None = None,
+             damage_step_tol: float = 0.02, max_steps: int = 2000, broken_fraction: float = 0.8) -> BendResult:
     """Load the bar by pin travel until the force drops below ``drop_fraction`` of the peak.
 
     ``fracture=False`` (or ``elastic_travel_mm``): an elastic run to that travel
@@ -118,7 +122,8 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
         res.travel_mm.append(float(travel))
         res.gauge_mm.append(float(g))
         res.line_force_n_per_mm.append(f)
-        res.steps.append(dict(travel_mm=float(travel), iterations=st.iterations, assemble_s=st.assemble_s,
+        res.steps.append(dict(travel_mm=float(travel), iterations=st.iterations, factorizations=st.factorizations,
+                              assemble_s=st.assemble_s,
                               solve_s=st.solve_s, residual=st.residual))
         return f
 
@@ -151,38 +156,49 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
 
     travel_peak_est = f_est / k0
     d_max = travel_peak_est / 12.0
-    d_min = travel_peak_est * 2e-4
+    d_min = travel_peak_est * 5e-5
     dstep = d_max
     travel = t0
+    last_dstep = t0
     peak = f0
     u_prev, travel_prev = np.zeros_like(model.u), 0.0
+    res.imex_capped_steps = 0
     bar = _progress(progress, travel_peak_est)
     try:
         while True:
             trial = travel + dstep
+            model.set_explicit(dstep / last_dstep)
             # linear extrapolation of the last increment as predictor
             guess = model.u + (model.u - u_prev) * (dstep / (travel - travel_prev))
             ok, u, info, st = model.solve_step({"load": trial}, u0=guess)
-            dmg_jump = float(np.max(info["damage"] - model.damage)) if ok else 0.0
-            if ok and dmg_jump > 0.5 and dstep > d_min * 1.01:
-                ok = False  # too much new damage in one step: refine near the peak
+            at_min = dstep <= d_min * 1.01
+            err = 0.0
+            if ok:
+                implicit = model.implicit_histories(u)
+                err = imex_error(model, implicit)
+                if err > damage_step_tol and not at_min:
+                    ok = False
             if not ok:
-                if dstep <= d_min * 1.01:
-                    broken_before = int(np.sum(model.damage > 0.99))
-                    broken_trial = int(np.sum(info["damage"] > 0.99))
-                    if broken_trial > broken_before and peak > 0:
-                        res.termination = "unstable_crack_growth"
-                        break
+                log.info("bend: step to %.6g mm rejected (converged=%s, iterations %d, residual %.3g, "
+                         "imex damage error %.3g)", trial, st.residual < model.tol, st.iterations, st.residual, err)
+                if at_min and res.line_force_n_per_mm[-1] < broken_fraction * peak:
+                    # past the peak, the cracked bar has separated: the pins can no longer hold it
+                    res.termination = "broken_after_peak"
+                    break
+                if at_min:
                     raise FEMConvergenceError(
                         f"bend: load step at pin travel {trial:.5g} mm did not converge at the smallest step "
-                        f"{dstep:.3g} mm (relative residual {st.residual:.3g} after {st.iterations} iterations); "
-                        "no unstable crack growth was under way, so this is a numerical failure"
+                        f"{dstep:.3g} mm (relative residual {st.residual:.3g} after {st.iterations} iterations, "
+                        f"tolerance {model.tol:g})"
                     )
                 dstep = max(0.5 * dstep, d_min)
                 continue
+            if err > damage_step_tol:
+                res.imex_capped_steps += 1
             u_prev, travel_prev = model.u, travel
-            model.commit(u, info)
+            model.commit(u, info, implicit)
             travel = trial
+            last_dstep = dstep
             f = record(u, info, travel, st)
             if on_step:
                 on_step(len(res.travel_mm) - 1, model, info, res)
@@ -198,15 +214,27 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
                     f"bend: no peak up to pin travel {travel:.4g} mm ({max_travel_factor} x the elastic estimate "
                     f"{travel_peak_est:.4g} mm); check the strengths"
                 )
-            if st.iterations <= 6 and dmg_jump < 0.1:
+            if len(res.travel_mm) > max_steps:
+                raise FEMConvergenceError(f"bend: {max_steps} load steps without the force dropping to "
+                                          f"{drop_fraction} x peak; last travel {travel:.4g} mm")
+            if err < 0.25 * damage_step_tol and st.iterations <= 6:
                 dstep = min(1.5 * dstep, d_max)
-            elif st.iterations > 15 or dmg_jump > 0.25:
+            elif err > 0.7 * damage_step_tol:
                 dstep = max(0.5 * dstep, d_min)
     finally:
         if bar is not None:
             bar.close()
     res.wall_s = time.perf_counter() - t_start
     return res
+
+
+def imex_error(model: Model, implicit) -> float:
+    """Largest gap between the explicit (extrapolated) and the implicit damage of a step."""
+    kappa, d, coh = implicit
+    err = float(np.max(np.abs(d - model.damage_explicit))) if d.size else 0.0
+    if coh is not None:
+        err = max(err, float(np.max(np.abs(coh - model.coh_explicit))))
+    return err
 
 
 def _progress(progress: bool, total: float):

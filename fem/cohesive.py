@@ -57,14 +57,24 @@ class CohesiveOperator:
     def initial_damage(self) -> np.ndarray:
         return np.zeros((self.itf.count, 2))
 
-    def evaluate(self, u: np.ndarray, damage_old: np.ndarray):
-        """Residual contribution, tangent (secant) and the trial state at displacement u."""
+    def separations(self, u: np.ndarray):
+        """(delta_n, delta_s) at the integration points (n_el, 2), mm."""
         ux, uy = u[0::2], u[1::2]
         jx = ux[self.m] - ux[self.g]
         jy = uy[self.m] - uy[self.g]
-        dn = jx * self.n[..., 0] + jy * self.n[..., 1]
-        ds = jx * self.t[..., 0] + jy * self.t[..., 1]
-        tn, ts, d, kn, ks = self.law.traction(dn, ds, damage_old)
+        return jx * self.n[..., 0] + jy * self.n[..., 1], jx * self.t[..., 0] + jy * self.t[..., 1]
+
+    def implicit_damage(self, u: np.ndarray, damage_old: np.ndarray) -> np.ndarray:
+        dn, ds = self.separations(u)
+        return np.maximum(damage_old, self.law.trial_damage(dn, ds))
+
+    def evaluate(self, u: np.ndarray, damage_old: np.ndarray, frozen: bool = False):
+        """Residual contribution, tangent (secant) and the state at displacement u.
+
+        ``frozen``: use ``damage_old`` as the damage (IMEX); else D = max(old, trial)."""
+        dn, ds = self.separations(u)
+        tn, ts, d, kn, ks = (self.law.traction_at_damage(dn, ds, damage_old) if frozen
+                             else self.law.traction(dn, ds, damage_old))
         tx = tn * self.n[..., 0] + ts * self.t[..., 0]
         ty = tn * self.n[..., 1] + ts * self.t[..., 1]
         w = self.w

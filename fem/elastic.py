@@ -51,8 +51,36 @@ class BulkOperator:
         dofs_y = self.basis.nodal_dofs[1][mesh.t].T
         self._dx, self._dy = dofs_x, dofs_y
         self._gx, self._gy = g[0], g[1]  # (nt, 3)
+        p, t = mesh.p, mesh.t
+        self.area = 0.5 * np.abs((p[0, t[1]] - p[0, t[0]]) * (p[1, t[2]] - p[1, t[0]])
+                                 - (p[0, t[2]] - p[0, t[0]]) * (p[1, t[1]] - p[1, t[0]]))
         self._e = np.asarray(e_mpa, float)
         self._nu = np.asarray(nu, float)
+
+    def softening_tangent(self, u: np.ndarray, coef: np.ndarray, q: np.ndarray) -> sp.csr_matrix:
+        """The non-symmetric softening part of the consistent tangent of sigma = (1 - d(kappa)) C eps.
+
+        With kappa = eps_eq(eps) on loading: d sigma / d eps = (1 - d) C - d'(kappa) (C eps) (x) q,
+        q = d eps_eq / d eps. Per element: -A_e d' (B^T C eps)(B^T q)^T; ``coef`` = A_e d'_e
+        (zero where not loading), ``q`` (nt, 3). Returns the sparse correction to add to K(d).
+        """
+        idx = np.flatnonzero(coef)
+        if idx.size == 0:
+            return sp.csr_matrix((self.ndofs, self.ndofs))
+        sig = self.stress(u)[idx]
+        a = self._b_transpose_idx(sig, idx)
+        b = self._b_transpose_idx(q[idx], idx)
+        vals = -coef[idx, None, None] * a[:, :, None] * b[:, None, :]
+        dofs = np.hstack((self._dx[idx], self._dy[idx]))
+        rows = np.repeat(dofs[:, :, None], 6, axis=2)
+        cols = np.repeat(dofs[:, None, :], 6, axis=1)
+        return sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(self.ndofs, self.ndofs))
+
+    def _b_transpose_idx(self, v, idx):
+        gx, gy = self._gx[idx], self._gy[idx]
+        bx = gx * v[:, 0:1] + gy * v[:, 2:3]
+        by = gy * v[:, 1:2] + gx * v[:, 2:3]
+        return np.hstack((bx, by))
 
     def stiffness(self, damage: np.ndarray | None = None) -> sp.csr_matrix:
         data = self._data if damage is None else self._data * (1.0 - damage[self._elem])

@@ -58,10 +58,9 @@ class Interface:
     """Zero-thickness 4-node interface elements on the diamond/matrix boundaries.
 
     ``nodes[k] = (m0, m1, g0, g1)``: matrix-side facet nodes and their
-    grain-side copies (g0 coincides with m0, g1 with m1). ``normal[k]`` points
-    from the matrix into the grain... no: from the grain into the matrix
-    (outward from the grain), ``length_mm[k]`` the facet length,
-    ``grain[k]`` the grain index.
+    grain-side copies (g0 coincides with m0, g1 with m1). ``normal[k]``: unit
+    normal pointing out of the grain into the matrix; ``length_mm[k]`` the
+    facet length; ``grain[k]`` the grain index.
     """
 
     nodes: np.ndarray
@@ -256,7 +255,8 @@ def build_mesh(layout: Layout, resolution="coarse") -> FEMMesh:
         p, t = out["vertices"], out["triangles"]
         cen = p[t].mean(axis=1).T
         target = math.sqrt(3.0) / 4.0 * h(cen) ** 2
-        area = 0.5 * np.abs(np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]))
+        a, b = p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]
+        area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
         if np.all(area <= 1.05 * target):
             break
         out = triangle.triangulate(

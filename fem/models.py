@@ -58,6 +58,21 @@ def rankine_equivalent_strain(stress_mpa: np.ndarray, e_mpa: float) -> np.ndarra
     return np.maximum(s1, 0.0) / e_mpa
 
 
+def rankine_strain_gradient(stress_mpa: np.ndarray, e_mpa, nu) -> np.ndarray:
+    """d eps_eq / d eps (Voigt, engineering shear) of the Rankine equivalent strain, (..., 3).
+
+    d sigma_1 / d sigma = (1/2 + c, 1/2 - c, sxy / R) with c = (sxx - syy) / (4 R),
+    R = sqrt(((sxx - syy) / 2)^2 + sxy^2); then d eps_eq / d eps = C (d sigma_1 / d sigma) / E.
+    """
+    sxx, syy, sxy = stress_mpa[..., 0], stress_mpa[..., 1], stress_mpa[..., 2]
+    r = np.sqrt(0.25 * (sxx - syy) ** 2 + sxy**2)
+    r = np.where(r > 0, r, 1.0)
+    c = (sxx - syy) / (4.0 * r)
+    gxx, gyy, gxy = 0.5 + c, 0.5 - c, sxy / r
+    f = 1.0 / (1.0 - nu**2)  # C / E
+    return np.stack((f * (gxx + nu * gyy), f * (gyy + nu * gxx), f * 0.5 * (1.0 - nu) * gxy), axis=-1)
+
+
 @dataclass(frozen=True)
 class CrackBand:
     """Crack-band damage with exponential softening, energy regularised by the element width h.
@@ -95,6 +110,14 @@ class CrackBand:
                 f"2 E Gc / ft^2 = {self.max_element_size_mm():.4g} mm; refine the mesh where the matrix can crack"
             )
         return eps_s
+
+    def damage_derivative(self, kappa: np.ndarray, eps_s: np.ndarray) -> np.ndarray:
+        """d d / d kappa = (1 - d) (1 / kappa + 1 / eps_s) on the softening branch (0 below kappa0 or at d_max)."""
+        kappa = np.asarray(kappa, dtype=float)
+        d = self.damage(kappa, eps_s)
+        safe = np.maximum(kappa, self.kappa0)
+        dd = (1.0 - d) * (1.0 / safe + 1.0 / eps_s)
+        return np.where((kappa > self.kappa0) & (d < self.d_max), dd, 0.0)
 
     def damage(self, kappa: np.ndarray, eps_s: np.ndarray) -> np.ndarray:
         kappa = np.asarray(kappa, dtype=float)
@@ -161,6 +184,14 @@ class BilinearMixedMode:
         with np.errstate(divide="ignore", invalid="ignore"):
             d = lamf * (lam - lam0) / (lam * (lamf - lam0))
         return np.clip(np.where(lam > lam0, d, 0.0), 0.0, 1.0)
+
+    def traction_at_damage(self, delta_n, delta_s, damage):
+        """(t_n, t_s, D, kn, ks) at a given damage D (closure undamaged)."""
+        d = np.asarray(damage, dtype=float)
+        k = self.k_n_per_mm3
+        ks = (1.0 - d) * k
+        kn = np.where(np.asarray(delta_n) > 0, ks, k)
+        return kn * delta_n, ks * delta_s, d, kn, ks
 
     def traction(self, delta_n, delta_s, damage_old):
         """(t_n, t_s, D, k_n_secant, k_s_secant) at the separations, given the committed damage.
