@@ -3,16 +3,21 @@
     dtrs cases                      the catalogue: count, concentration, L_total per case
     dtrs cases show CASE|SPEC       derived numbers of one layout; --plot draws it
     dtrs measured [FILE]            validate and print a measured-data CSV
+    dtrs run CASE|SPEC --solver S   one virtual test; result.json and VTK in --out
+    dtrs sweep SERIES|CASE...       many runs on dask.distributed, resumable
+    dtrs calibrate SOLVER --out F   run a solver's calibration, write its parameter file
 
 Every subcommand takes --help; --json prints machine-readable output.
 A bad case name, spec or file exits with status 2 and a message that names
-what is wrong and what is allowed.
+what is wrong and what is allowed; a run that fails (instability, no
+convergence) exits with status 1. DTRS_DEBUG=1 shows the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from cases import CASES, SERIES, CasesError, get_layout
@@ -90,6 +95,62 @@ def cmd_measured(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------------- run
+def cmd_run(args) -> int:
+    from .runner import run_case
+
+    out = args.out
+    rec, reused = run_case(args.case, args.solver, test=args.test, resolution=args.resolution, seed=args.seed,
+                           params=args.params, out_dir=out, force=args.force, progress=not args.quiet,
+                           vtk=not args.no_vtk)
+    if args.json:
+        print(rec.to_json())
+        return 0
+    what = "reused the finished result in" if reused else "wrote"
+    print(f"{rec.solver} {rec.test} of {rec.case} ({rec.resolution}): {what} {out}/result.json")
+    for name, unit in (("trs_mpa", "MPa"), ("peak_force_n", "N"), ("stiffness_n_per_mm", "N/mm"),
+                       ("ucs_mpa", "MPa"), ("e_gpa", "GPa"), ("critical_force_n", "N"), ("wall_s", "s")):
+        value = getattr(rec, name)
+        if value is not None:
+            print(f"  {name:20s} {value:10.4g} {unit}")
+    if rec.stiffness_definition:
+        print(f"  stiffness from       {rec.stiffness_definition}")
+    print(f"  debonded grains      {len(rec.debonded_grains)}; crack path {len(rec.crack_path_mm)} points")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import sweep
+
+    items = sweep(args.cases, args.solver, args.out, test=args.test, resolution=args.resolution,
+                  seeds=tuple(args.seed), workers=args.workers, scheduler=args.scheduler, force=args.force,
+                  progress=not args.quiet)
+    if args.json:
+        from dataclasses import asdict
+
+        print(json.dumps([asdict(it) for it in items], indent=1))
+    else:
+        print(f"{'solver':6s} {'case':20s} {'seed':>4s} {'status':7s} {'TRS MPa':>8s} {'K N/mm':>9s} {'wall s':>7s}")
+        for it in items:
+            print(f"{it.solver:6s} {it.case:20s} {it.seed:4d} {it.status:7s} {_fmt(it.trs_mpa):>8s} "
+                  f"{_fmt(it.stiffness_n_per_mm, '.0f'):>9s} {_fmt(it.wall_s):>7s}"
+                  + (f"  {it.error}" if it.error else ""))
+    return 1 if any(it.status == "failed" for it in items) else 0
+
+
+def cmd_calibrate(args) -> int:
+    from .runner import solver_api
+
+    api = solver_api(args.solver)
+    report = api.calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet)
+    if args.json:
+        print(json.dumps(report, indent=1, default=str))
+    else:
+        print(f"{args.solver} calibration written to {args.out}")
+        print(json.dumps(report, indent=1, default=str))
+    return 0
+
+
 # ------------------------------------------------------------------ parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -121,17 +182,76 @@ def build_parser() -> argparse.ArgumentParser:
     p_meas.add_argument("file", nargs="?", metavar="FILE", help="CSV file (default: the paper's lab data)")
     p_meas.add_argument("--json", action="store_true", help="machine-readable output")
     p_meas.set_defaults(func=cmd_measured)
+
+    from cases.result import RESOLUTIONS, SOLVERS, TESTS
+
+    p_run = sub.add_parser("run", help="run one virtual test with the DEM or the FEM",
+                           description="Run a virtual test of a catalogue case or spec string. Writes result.json "
+                                       "(the shared result record) and VTK files for ParaView into --out; rerunning "
+                                       "with the same inputs reuses the finished result unless --force.")
+    p_run.add_argument("case", metavar="CASE|SPEC", help="catalogue name (see 'dtrs cases') or spec string")
+    p_run.add_argument("--solver", choices=SOLVERS, required=True, help="which model")
+    p_run.add_argument("--test", choices=TESTS, default="bend", help="virtual test (default: bend)")
+    p_run.add_argument("--resolution", choices=RESOLUTIONS, default="coarse", help="default: coarse")
+    p_run.add_argument("--seed", type=int, default=0, help="seed of the solver's own randomness (DEM packing)")
+    p_run.add_argument("--params", metavar="FILE", help="parameter file (default: the shipped calibrated one)")
+    p_run.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p_run.add_argument("--force", action="store_true", help="recompute even if a finished result exists")
+    p_run.add_argument("--no-vtk", action="store_true", help="skip the VTK files")
+    p_run.add_argument("--quiet", action="store_true", help="no progress bar")
+    p_run.add_argument("--json", action="store_true", help="print the result record as JSON")
+    p_run.set_defaults(func=cmd_run)
+
+    p_sweep = sub.add_parser("sweep", help="run many cases on dask.distributed (resumable)",
+                             description="Run every case of the given series/cases with each solver on "
+                                         "dask.distributed. Each result is written atomically to "
+                                         "OUT/SOLVER/CASE/result.json; a rerun computes only what is missing.")
+    p_sweep.add_argument("cases", nargs="+", metavar="SERIES|CASE|SPEC")
+    p_sweep.add_argument("--solver", choices=SOLVERS, action="append", required=True,
+                         help="repeat for both: --solver dem --solver fem")
+    p_sweep.add_argument("--test", choices=TESTS, default="bend")
+    p_sweep.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
+    p_sweep.add_argument("--seed", type=int, action="append", default=None, help="repeatable; default 0")
+    p_sweep.add_argument("--out", metavar="DIR", required=True)
+    p_sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
+    p_sweep.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler to use instead of a local cluster")
+    p_sweep.add_argument("--force", action="store_true")
+    p_sweep.add_argument("--quiet", action="store_true")
+    p_sweep.add_argument("--json", action="store_true")
+    p_sweep.set_defaults(func=cmd_sweep)
+
+    p_cal = sub.add_parser("calibrate", help="run a solver's calibration and write its parameter file",
+                           description="Calibrate a solver against the paper's lab data (Tables 1-3) and write "
+                                       "the parameter file every other command uses by default.")
+    p_cal.add_argument("solver", choices=SOLVERS)
+    p_cal.add_argument("--out", metavar="FILE", required=True, help="parameter file to write")
+    p_cal.add_argument("--resolution", choices=RESOLUTIONS, action="append", default=None,
+                       help="levels to calibrate (repeatable; default coarse)")
+    p_cal.add_argument("--quiet", action="store_true")
+    p_cal.add_argument("--json", action="store_true")
+    p_cal.set_defaults(func=cmd_calibrate)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "seed", None) is None and args.command == "sweep":
+        args.seed = [0]
+    if getattr(args, "resolution", None) is None and args.command == "calibrate":
+        args.resolution = ["coarse"]
     try:
         return args.func(args)
-    except CasesError as exc:
+    except (CasesError, ValueError) as exc:  # bad input, caught before expensive work
+        if os.environ.get("DTRS_DEBUG"):
+            raise
         print(f"dtrs: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # a run that failed (instability, no convergence): never a silent number
+        if os.environ.get("DTRS_DEBUG"):
+            raise
+        print(f"dtrs: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

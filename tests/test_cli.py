@@ -64,7 +64,8 @@ def test_measured_prints_the_paper_lab_data(capsys):
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["cases", "--help"], ["cases", "show", "--help"],
-                                  ["measured", "--help"]])
+                                  ["measured", "--help"], ["run", "--help"], ["sweep", "--help"],
+                                  ["calibrate", "--help"]])
 def test_help_on_every_subcommand(capsys, argv):
     with pytest.raises(SystemExit) as info:
         main(argv)
@@ -76,3 +77,29 @@ def test_console_script_runs():
     proc = subprocess.run([sys.executable, "-m", "compare.cli", "cases", "show", "nonsense"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "not in the catalogue" in proc.stderr
+
+
+def test_run_reuses_a_finished_result(capsys, tmp_path):
+    from cases import ResultRecord, get_layout
+
+    layout = get_layout("conc-25")
+    ResultRecord(test="bend", solver="dem", case="conc-25", resolution="coarse", layout_hash=layout.content_hash(),
+                 thickness_mm=12.0, trs_mpa=800.0, peak_force_n=9000.0, stiffness_n_per_mm=5000.0,
+                 stiffness_definition="load_pin_travel", seed=0).save(tmp_path / "result.json")
+    code, out, _ = run(capsys, "run", "conc-25", "--solver", "dem", "--out", str(tmp_path))
+    assert code == 0 and "reused the finished result" in out and "800" in out
+
+
+@pytest.mark.parametrize("argv", [["run", "matrix", "--solver", "dem", "--resolution", "medium", "--out", "x"],
+                                  ["run", "matrix", "--solver", "abaqus", "--out", "x"],
+                                  ["calibrate", "ansys", "--out", "x.json"]])
+def test_run_and_calibrate_reject_bad_choices(capsys, argv):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_run_bad_case_exits_2(capsys, tmp_path):
+    code, _, err = run(capsys, "run", "conc-33", "--solver", "dem", "--out", str(tmp_path))
+    assert code == 2 and "conc-33" in err

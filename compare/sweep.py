@@ -1,0 +1,125 @@
+"""Sweeps of many cases over dask.distributed.
+
+One task per (solver, case, seed); each task writes its own record
+atomically under ``out_root/<solver>/<case>[/seed-N]/result.json``, so a
+sweep that dies keeps every finished result and a rerun only computes the
+rest. On one machine a ``LocalCluster`` of worker processes is started; pass
+``scheduler`` (an address such as ``tcp://10.0.0.5:8786``) to run on a
+cluster that outgrows it.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from cases import SERIES, check_case_or_spec
+
+from .runner import check_run_args, run_case, solver_api
+
+
+@dataclass
+class SweepItem:
+    solver: str
+    case: str
+    seed: int
+    out_dir: str
+    status: str  # "done", "reused" or "failed"
+    trs_mpa: float | None = None
+    stiffness_n_per_mm: float | None = None
+    wall_s: float | None = None
+    error: str | None = None
+
+
+def case_dir_name(case: str) -> str:
+    """A folder name for a case or spec string (specs keep their text, made file-safe)."""
+    return re.sub(r"[^A-Za-z0-9._=-]+", "_", case).strip("_")
+
+
+def expand_cases(names: list[str]) -> list[str]:
+    """Series names expand to their cases; cases and specs are checked (cheaply) here."""
+    out: list[str] = []
+    for name in names:
+        for case in SERIES.get(name, [name]):
+            check_case_or_spec(case)
+            if case not in out:
+                out.append(case)
+    return out
+
+
+def _task(solver, case, test, resolution, seed, params, out_dir, force, run=None):
+    t0 = time.perf_counter()
+    try:
+        rec, reused = (run or run_case)(case, solver, test=test, resolution=resolution, seed=seed, params=params,
+                                        out_dir=out_dir, force=force, progress=False)
+    except Exception as exc:  # a failed case must not stop the sweep; its message is kept
+        return SweepItem(solver, case, seed, str(out_dir), "failed", wall_s=time.perf_counter() - t0,
+                         error=f"{type(exc).__name__}: {exc}")
+    return SweepItem(solver, case, seed, str(out_dir), "reused" if reused else "done", rec.trs_mpa,
+                     rec.stiffness_n_per_mm, rec.wall_s)
+
+
+def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str = "bend",
+          resolution: str = "coarse", seeds: tuple[int, ...] = (0,), params: dict | None = None,
+          workers: int | None = None, scheduler: str | None = None, force: bool = False,
+          progress: bool = True, processes: bool = True, run=None) -> list[SweepItem]:
+    """Run every (solver, case, seed) on dask.distributed; returns one SweepItem each.
+
+    ``params`` maps a solver name to its parameter file (None: the shipped default).
+    ``processes=False`` runs the local workers as threads; ``run`` replaces
+    :func:`compare.runner.run_case` (same signature), for tests of the scheduling.
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cases = expand_cases(cases)
+    for seed in seeds:
+        check_run_args(test, resolution, seed)
+    if run is None:
+        for solver in solvers:
+            solver_api(solver)  # fail now on an unknown or broken solver, not in a worker
+    params = params or {}
+    out_root = Path(out_root)
+    jobs = []
+    for solver in solvers:
+        for case in cases:
+            for seed in seeds:
+                d = out_root / solver / case_dir_name(case)
+                if len(seeds) > 1:
+                    d = d / f"seed-{seed}"
+                jobs.append((solver, case, test, resolution, seed, params.get(solver), d, force))
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=processes,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = [client.submit(_task, *job, run=run, pure=False) for job in jobs]
+        results = []
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(futures), desc="sweep", unit="run")
+        for fut in as_completed(futures):
+            item = fut.result()
+            results.append(item)
+            if bar is not None:
+                bar.set_postfix_str(f"{item.solver} {item.case}: {item.status}")
+                bar.update()
+        if bar is not None:
+            bar.close()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    order = {(j[0], j[1], j[4]): k for k, j in enumerate(jobs)}
+    results.sort(key=lambda it: order[(it.solver, it.case, it.seed)])
+    return results
+
+
+def summary_rows(items: list[SweepItem]) -> list[dict]:
+    return [asdict(it) for it in items]
