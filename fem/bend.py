@@ -103,7 +103,7 @@ def gauge_nodes(fmesh: FEMMesh, layout: Layout) -> tuple[int, int, int]:
 def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool = True, progress: bool = False,
              on_step=None, max_travel_factor: float = 4.0, drop_fraction: float = 0.5, solver: str = "superlu",
              fmesh: FEMMesh | None = None, elastic_travel_mm: float | None = None,
-             damage_step_tol: float = 0.02, max_steps: int = 2000, broken_fraction: float = 0.8) -> BendResult:
+             damage_step_tol: float = 0.02, interface_step_tol: float = 0.1, max_steps: int = 2000, broken_fraction: float = 0.8) -> BendResult:
     """Load the bar by pin travel until the force drops below ``drop_fraction`` of the peak.
 
     ``fracture=False`` (or ``elastic_travel_mm``): an elastic run to that travel
@@ -175,7 +175,7 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
             err = 0.0
             if ok:
                 implicit = model.implicit_histories(u)
-                err = imex_error(model, implicit)
+                err = imex_error(model, implicit, damage_step_tol / interface_step_tol)
                 if err > damage_step_tol and not at_min:
                     ok = False
             if not ok:
@@ -228,12 +228,15 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
     return res
 
 
-def imex_error(model: Model, implicit) -> float:
-    """Largest gap between the explicit (extrapolated) and the implicit damage of a step."""
+def imex_error(model: Model, implicit, interface_weight: float = 1.0) -> float:
+    """Largest gap between the explicit (extrapolated) and the implicit damage of a step.
+
+    The interface gap counts ``interface_weight`` times (interfaces may run
+    with a looser bound than the matrix: interface_weight = bulk tol / interface tol)."""
     kappa, d, coh = implicit
     err = float(np.max(np.abs(d - model.damage_explicit))) if d.size else 0.0
-    if coh is not None:
-        err = max(err, float(np.max(np.abs(coh - model.coh_explicit))))
+    if coh is not None and coh.size:
+        err = max(err, interface_weight * float(np.max(np.abs(coh - model.coh_explicit))))
     return err
 
 
@@ -243,21 +246,3 @@ def _progress(progress: bool, total: float):
     from tqdm import tqdm
 
     return tqdm(total=total, unit="mm", desc="fem bend", bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} mm {postfix}")
-
-
-def initial_stiffness(travel: list, force: list, lo: float = 0.1, hi: float = 0.4) -> float:
-    """Secant slope between lo and hi times the peak force (N/mm per mm), from linear interpolation.
-
-    The first points include the contact settling (Hertz); the secant between
-    10 and 40 % of the peak reads the elastic bar.
-    """
-    t = np.asarray(travel, float)
-    f = np.asarray(force, float)
-    k = int(np.argmax(f))
-    t, f = t[: k + 1], f[: k + 1]
-    fp = f[-1]
-    if k < 1:
-        raise ValueError("initial_stiffness: need at least two points before the peak")
-    a = np.interp(lo * fp, f, t)
-    b = np.interp(hi * fp, f, t)
-    return float((hi - lo) * fp / (b - a))

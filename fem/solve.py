@@ -89,10 +89,12 @@ class Model:
     max_iter: int = 15
     consistent_tangent: bool = True
     imex: bool = True
+    reuse_factorization: bool = False
     u: np.ndarray = None
     kappa: np.ndarray = None
     coh_damage: np.ndarray = None
     stats: list = field(default_factory=list)
+    _lu: object = None
 
     def __post_init__(self):
         n = self.bulk.ndofs
@@ -202,7 +204,9 @@ class Model:
         u = self.u.copy() if u0 is None else u0.copy()
         u[self.dirichlet_dofs] = self.dirichlet_values(control)
         st = StepStats()
-        lu, last_res = None, np.inf
+        # the factorisation carries over from the last step (modified Newton); it is refreshed
+        # whenever the residual falls by less than 4x per iteration
+        lu, last_res = (self._lu if self.reuse_factorization else None), np.inf
         for it in range(max_iter + 1):
             t0 = time.perf_counter()
             r, k, info = self.evaluate(u, control)
@@ -217,6 +221,7 @@ class Model:
             st.residual = res
             st.iterations = it
             if res < self.tol:
+                self._lu = lu  # only a converged step's factorisation is carried over
                 return True, u, info, st
             if it == max_iter or not np.isfinite(res):
                 break

@@ -1,0 +1,152 @@
+"""Single-grit shear test (paper sec. 2.3, Fig. 1 and 6): the calibration of the interface.
+
+A 4 x 2 mm matrix block (``cases`` layout ``grit-h230``/``grit-h280``) with
+one 550 um hexagonal grain exposed H above the top face. The block's bottom
+face is clamped; a pusher drives the grain sideways (+x) at LH = 100 um
+above the bond level (the block's top face): the horizontal displacement of
+the grain's left-flank node at that height is prescribed, its vertical
+displacement is free (a frictionless pusher). The critical force is the
+first drop of the push force (interface debonding), as in the paper; the
+2D line force is turned into a 3D force with the layout's thickness (the
+grain width, 0.55 mm: see cases.generators.grit).
+
+The matrix is elastic here (no crack band): the lab reads the first drop
+as debonding, and the block is far from its strength.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cases import Layout
+
+from .cohesive import CohesiveOperator
+from .elastic import BulkOperator
+from .errors import FEMConvergenceError, FEMInputError
+from .mesh import FEMMesh, build_mesh, check_resolution
+from .models import bilinear_mixed_mode
+from .solve import Model
+
+PUSH_HEIGHT_MM = 0.1  # LH in the paper: 100 um above the bond level
+
+
+@dataclass
+class GritResult:
+    push_mm: list = field(default_factory=list)
+    line_force_n_per_mm: list = field(default_factory=list)
+    critical_line_force: float | None = None
+    critical_index: int | None = None
+    model: Model | None = None
+    fmesh: FEMMesh | None = None
+    wall_s: float = 0.0
+    termination: str = ""
+
+
+def grit_resolution(resolution) -> dict:
+    """The bend size field with finer interface segments (the pusher node needs a vertex near LH)."""
+    sizes = check_resolution(resolution)
+    sizes = dict(sizes)
+    sizes["grain_edge_segments"] = int(max(sizes["grain_edge_segments"], 4) * 3)
+    sizes["h_grain"] = min(sizes["h_grain"], 0.04)
+    return sizes
+
+
+def build_grit_model(layout: Layout, params: dict, resolution="coarse"):
+    if len(layout.grains) != 1 or not layout.allow_surface_cut:
+        raise FEMInputError(f"grit shear: layout {layout.name!r} must have exactly one exposed grain "
+                            "(a grit:h_um=...,size_um=... layout)")
+    fmesh = build_mesh(layout, grit_resolution(resolution))
+    mesh = fmesh.mesh
+    is_matrix = fmesh.grain_of_element < 0
+    mat, dia = params["matrix"], params["diamond"]
+    e = np.where(is_matrix, mat["e_mpa"], dia["e_mpa"]).astype(float)
+    nu = np.where(is_matrix, mat["nu"], dia["nu"]).astype(float)
+    bulk = BulkOperator(mesh, e, nu)
+    itf = params["interface"]
+    law = bilinear_mixed_mode(itf["k_n_per_mm3"], itf["normal_strength_mpa"], itf["shear_strength_mpa"],
+                              itf["g1c_n_per_mm"], itf["g2c_n_per_mm"], itf["bk_eta"])
+    coh = CohesiveOperator(fmesh.interface, law, bulk.ndofs)
+    bottom, _ = fmesh.boundary_nodes(0.0)
+    # pusher node: on the grain's boundary, left of the centre, nearest to the push height
+    top = layout.specimen.height_mm
+    g = layout.grains[0]
+    grain_nodes = np.unique(mesh.t[:, fmesh.grain_of_element == 0])
+    bnd = np.unique(mesh.facets[:, mesh.boundary_facets()])
+    cand = np.intersect1d(grain_nodes, bnd)
+    cand = cand[(mesh.p[0, cand] < g.x_mm) & (mesh.p[1, cand] > top + 1e-9)]
+    if cand.size == 0:
+        raise FEMInputError("grit shear: no exposed grain flank found above the bond level")
+    push = int(cand[np.argmin(np.abs(mesh.p[1, cand] - (top + PUSH_HEIGHT_MM)))])
+    dirichlet = np.concatenate((2 * bottom, 2 * bottom + 1, [2 * push]))
+    nfix = 2 * bottom.size
+
+    def values(control):
+        v = np.zeros(dirichlet.size)
+        v[nfix] = control["push"]
+        return v
+
+    model = Model(bulk=bulk, cohesive=coh, contact=None, crack_band=None, matrix_mask=is_matrix,
+                  element_size_mm=fmesh.element_size_mm(), dirichlet_dofs=dirichlet, dirichlet_values=values)
+    model.push_dof = 2 * push
+    model.push_height_mm = float(mesh.p[1, push] - top)
+    return model, fmesh
+
+
+def run_grit(layout: Layout, params: dict, resolution="coarse", progress: bool = False, on_step=None,
+             max_push_mm: float = 0.05, damage_step_tol: float = 0.05, post_drop_steps: int = 3) -> GritResult:
+    """Push the grain until its force first drops; return the critical force (N/mm of thickness)."""
+    t_start = time.perf_counter()
+    model, fmesh = build_grit_model(layout, params, resolution)
+    res = GritResult(model=model, fmesh=fmesh)
+    res.push_mm.append(0.0)
+    res.line_force_n_per_mm.append(0.0)
+    dstep = max_push_mm / 100.0
+    d_min = dstep * 1e-3
+    push, last_dstep = 0.0, dstep
+    u_prev = model.u.copy()
+    after = 0
+    while push < max_push_mm:
+        trial = push + dstep
+        model.set_explicit(dstep / last_dstep)
+        guess = model.u + (model.u - u_prev) * (dstep / last_dstep) if push > 0 else None
+        ok, u, info, st = model.solve_step({"push": trial}, u0=guess)
+        err = 0.0
+        if ok:
+            implicit = model.implicit_histories(u)
+            err = float(np.max(np.abs(implicit[2] - model.coh_explicit)))
+            if err > damage_step_tol and dstep > d_min * 1.01:
+                ok = False
+        if not ok:
+            if dstep <= d_min * 1.01:
+                raise FEMConvergenceError(f"grit shear: step to push {trial:.5g} mm did not converge "
+                                          f"(residual {st.residual:.3g})")
+            dstep = max(0.5 * dstep, d_min)
+            continue
+        u_prev = model.u
+        model.commit(u, info, implicit)
+        last_dstep, push = dstep, trial
+        r, _, _ = model.evaluate(u, {"push": trial})
+        force = float(r[model.push_dof])  # reaction at the pusher = internal force there
+        res.push_mm.append(push)
+        res.line_force_n_per_mm.append(force)
+        if on_step:
+            on_step(len(res.push_mm) - 1, model, info, res)
+        f = res.line_force_n_per_mm
+        if res.critical_index is None and len(f) > 2 and f[-1] < f[-2]:
+            res.critical_index = len(f) - 2
+            res.critical_line_force = f[-2]
+        if res.critical_index is not None:
+            after += 1
+            if after >= post_drop_steps:
+                break
+        if err < 0.25 * damage_step_tol:
+            dstep = min(1.5 * dstep, max_push_mm / 50.0)
+    if res.critical_index is None:
+        raise FEMConvergenceError(f"grit shear: no force drop up to a push of {max_push_mm} mm; "
+                                  "the interface never debonded (strengths too high?)")
+    res.termination = "first_drop"
+    res.wall_s = time.perf_counter() - t_start
+    return res
