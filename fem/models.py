@@ -92,7 +92,7 @@ class CrackBand:
     e_mpa: float
     ft_mpa: float
     gc_n_per_mm: float
-    d_max: float = 0.9999
+    d_max: float = 1.0 - 1e-6  # residual stiffness: keeps the system regular; costs < 1e-3 of Gc
 
     @property
     def kappa0(self) -> float:
