@@ -177,8 +177,9 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
                               "peak_force_n": r.peak_force_n})
         return r.critical_force_n
 
-    s_best, fc, _ = solve_scale(grit_of, level["boundary"]["pb_tensile_pa"], TARGETS["grit_h230_n"], tol, max_iter,
-                                log, f"[{level_name}] grit H=230")
+    # the grit response is rough (few boundary bonds at coarse): more, cheap iterations
+    s_best, fc, _ = solve_scale(grit_of, level["boundary"]["pb_tensile_pa"], TARGETS["grit_h230_n"], tol,
+                                2 * max_iter, log, f"[{level_name}] grit H=230")
     _set_strength(level["boundary"], s_best)
     hist["result"]["grit_h230_n"] = fc
     # 5. verification, no refit

@@ -4,7 +4,8 @@ Rigid cylindrical pins (radius ``specimen.pin_radius_mm``): two supports
 under the tensile face at x = 2.5 and 27.5 mm and the loading pin on top at
 midspan, driven down at ``velocity_m_s`` after a linear velocity ramp of
 ``ramp_s``. The run stops once the force has fallen below ``drop_fraction``
-of its peak after the peak and bonds have broken (or raises no error but reports no TRS if
+of its peak and at least as many bonds have broken as there are disc layers
+in half the height (a crack, not a start-up oscillation or local damage) (or raises no error but reports no TRS if
 ``max_travel_mm`` is reached first).
 
 TRS = 3 F L / (2 b h^2) with F / b the peak line force (Specimen.trs_from_line_force_mpa).
@@ -57,6 +58,7 @@ def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool =
     g_mid = _face_group(sim.x0, rm, spec.midspan_x_mm * MM, 0.0)
     g_sup = np.concatenate([_face_group(sim.x0, rm, xs * MM, 0.0) for xs in spec.support_x_mm])
     y_pin0 = sim.wgeo[k_load, 1]
+    min_broken = max(1, int(0.5 * spec.height_mm * MM / (2.0 * rm)))
     travel, force, gauge = [0.0], [0.0], [0.0]
     peak = 0.0
     failed = False
@@ -91,8 +93,9 @@ def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool =
             bar.refresh()
         if fy > peak:
             peak = fy
-        elif peak > 0 and fy < p.drop_fraction * peak and len(sim.broken()) > 0:
-            # a drop with no broken bond is a dynamic oscillation, not a failure
+        elif peak > 0 and fy < p.drop_fraction * peak and len(sim.broken()) >= min_broken:
+            # a drop with (almost) no broken bond is a start-up oscillation or local damage at a
+            # pin, not a failure: require broken bonds for a crack through half the height
             failed = True
             break
         if d >= max_travel:
