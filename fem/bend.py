@@ -84,7 +84,8 @@ def build_bend_model(layout: Layout, params: dict, resolution="coarse", fracture
     top, _ = fmesh.boundary_nodes(sp.height_mm)
     j = top[np.argmin(np.abs(mesh.p[0, top] - sp.midspan_x_mm))]
     dirichlet = np.array([2 * j])
-    cb = crack_band_exponential(mat["e_mpa"], mat["ft_mpa"], mat["gc_n_per_mm"]) if fracture else None
+    cb = crack_band_exponential(mat["e_mpa"], mat["ft_mpa"], mat["gc_n_per_mm"],
+                                mat["nonlocal_length_mm"]) if fracture else None
     model = Model(bulk=bulk, cohesive=coh, contact=contact, crack_band=cb, matrix_mask=is_matrix,
                   element_size_mm=fmesh.element_size_mm(), dirichlet_dofs=dirichlet,
                   dirichlet_values=lambda control: np.zeros(1), solver=solver)
@@ -103,7 +104,7 @@ def gauge_nodes(fmesh: FEMMesh, layout: Layout) -> tuple[int, int, int]:
 def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool = True, progress: bool = False,
              on_step=None, max_travel_factor: float = 4.0, drop_fraction: float = 0.5, solver: str = "superlu",
              fmesh: FEMMesh | None = None, elastic_travel_mm: float | None = None,
-             damage_step_tol: float = 0.02, interface_step_tol: float = 0.1, max_steps: int = 2000, broken_fraction: float = 0.8) -> BendResult:
+             damage_step_tol: float = 0.02, interface_step_tol: float = 0.1, min_step_fraction: float = 5e-5, max_steps: int = 2000, broken_fraction: float = 0.8) -> BendResult:
     """Load the bar by pin travel until the force drops below ``drop_fraction`` of the peak.
 
     ``fracture=False`` (or ``elastic_travel_mm``): an elastic run to that travel
@@ -156,7 +157,7 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
 
     travel_peak_est = f_est / k0
     d_max = travel_peak_est / 12.0
-    d_min = travel_peak_est * 5e-5
+    d_min = travel_peak_est * min_step_fraction
     dstep = d_max
     travel = t0
     last_dstep = t0
@@ -200,6 +201,7 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
             travel = trial
             last_dstep = dstep
             f = record(u, info, travel, st)
+            res.steps[-1]["imex_error"] = err
             if on_step:
                 on_step(len(res.travel_mm) - 1, model, info, res)
             if bar is not None:

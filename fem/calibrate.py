@@ -47,8 +47,10 @@ ASSUMED = {
     "matrix_nu": (0.3, "a Co-Cu-Sn alloy; not in the paper"),
     "diamond_e_mpa": (940000.0, "Table 2 (paper's DEM value, inside the 900-1000 GPa of its ref.)"),
     "diamond_nu": (0.095, "Table 2"),
-    "gc_n_per_mm": (10.0, "matrix fracture energy 10 kJ/m^2 (K_Ic = sqrt(E Gc) ~ 12 MPa m^0.5, a brittle "
-                          "sintered bronze-cobalt); not in the paper"),
+    "gc_n_per_mm": (30.0, "matrix fracture energy 30 kJ/m^2 (K_Ic = sqrt(E Gc) ~ 20 MPa m^0.5, a sintered "
+                          "Co-bronze); not in the paper. With 10 kJ/m^2 the damage band 2 l would have to be "
+                          "below 2 E Gc / ft^2 = 0.28 mm, too fine for the coarse mesh"),
+    "nonlocal_length_mm": (0.25, "averaging length l of the matrix damage (band 2 l = 0.5 mm); elements <= l"),
     "k_n_per_mm3": (1e7, "penalty: -0.14 % on the elastic bend stiffness of a 90-grain beam (DESIGN.md)"),
     "g1c_n_per_mm": (0.1, "interface mode-I energy, 0.1 kJ/m^2; not in the paper"),
     "g2c_n_per_mm": (0.1, "interface mode-II energy, 0.1 kJ/m^2; not in the paper"),
@@ -61,7 +63,8 @@ ASSUMED = {
 def base_params(e_mpa: float, ft_mpa: float, s_mpa: float) -> dict:
     a = {k: v for k, (v, _) in ASSUMED.items()}
     return {
-        "matrix": {"e_mpa": e_mpa, "nu": a["matrix_nu"], "ft_mpa": ft_mpa, "gc_n_per_mm": a["gc_n_per_mm"]},
+        "matrix": {"e_mpa": e_mpa, "nu": a["matrix_nu"], "ft_mpa": ft_mpa, "gc_n_per_mm": a["gc_n_per_mm"],
+                   "nonlocal_length_mm": a["nonlocal_length_mm"]},
         "diamond": {"e_mpa": a["diamond_e_mpa"], "nu": a["diamond_nu"]},
         "interface": {"k_n_per_mm3": a["k_n_per_mm3"], "normal_strength_mpa": s_mpa,
                       "shear_strength_mpa": a["shear_to_normal"] * s_mpa, "g1c_n_per_mm": a["g1c_n_per_mm"],

@@ -199,11 +199,14 @@ def _pslg(layout: Layout, sizes: dict):
             if inside_any_grain(0.5 * (a + b)):
                 continue
             segs.append((face_vertex(a), face_vertex(b)))
-    regions = [[c[0], c[1], gi + 1, 0.0] for gi, c in enumerate(centres)]
-    for gi, (c, hv) in enumerate(zip(centres, verts)):
-        if not (0 < c[0] < L and 0 < c[1] < H):  # centre outside the block: seed inside the embedded part
-            raise FEMInputError(f"grain {gi}: centre ({c[0]:.4g}, {c[1]:.4g}) mm lies outside the specimen; "
-                                "the mesher needs the centre inside")
+    regions = []
+    for gi, (c, r_in) in enumerate(zip(centres, inr)):
+        # region seed: the centre, or (grain cut by a face) a point of the embedded part
+        seeds = [c] + [c + f * r_in * np.array(v) for f in (0.5, 0.9) for v in ((0, -1), (0, 1), (-1, 0), (1, 0))]
+        seed = next((q for q in seeds if 0 < q[0] < L and 0 < q[1] < H), None)
+        if seed is None:
+            raise FEMInputError(f"grain {gi}: no point of it inside the specimen to seed its region")
+        regions.append([seed[0], seed[1], gi + 1, 0.0])
     regions.append([1e-6 * L, 1e-6 * H, 0, 0.0])  # matrix seed near the (0, 0) corner
     return np.asarray(pts), np.asarray(segs, dtype=np.int32), np.asarray(regions), sorted(set(cut_grains))
 

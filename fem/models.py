@@ -92,11 +92,19 @@ class CrackBand:
     e_mpa: float
     ft_mpa: float
     gc_n_per_mm: float
+    nonlocal_length_mm: float | None = None
     d_max: float = 1.0 - 1e-6  # residual stiffness: keeps the system regular; costs < 1e-3 of Gc
 
     @property
     def kappa0(self) -> float:
         return self.ft_mpa / self.e_mpa
+
+    def band_width_mm(self) -> float:
+        """Width of the damage band that regularises the softening: the element size for a local
+        crack band; 2 l for the nonlocal version (a Gaussian of length l localises into about 2 l)."""
+        if self.nonlocal_length_mm is None:
+            raise ValueError("local crack band: the band width is the element size")
+        return 2.0 * self.nonlocal_length_mm
 
     def max_element_size_mm(self) -> float:
         return 2.0 * self.e_mpa * self.gc_n_per_mm / self.ft_mpa**2
@@ -127,12 +135,44 @@ class CrackBand:
         return np.clip(np.where(kappa > k0, d, 0.0), 0.0, self.d_max)
 
 
-def crack_band_exponential(e_mpa: float, ft_mpa: float, gc_n_per_mm: float) -> CrackBand:
-    """Factory for :class:`CrackBand` (validates the inputs)."""
+def crack_band_exponential(e_mpa: float, ft_mpa: float, gc_n_per_mm: float,
+                           nonlocal_length_mm: float | None = None) -> CrackBand:
+    """Factory for :class:`CrackBand` (validates the inputs).
+
+    ``nonlocal_length_mm`` = l: the equivalent strain is averaged over a Gaussian
+    of length l (Pijaudier-Cabot & Bazant 1987, J. Eng. Mech. 113:1512) and the
+    softening is regularised by a band of width 2 l instead of the element size.
+    Why: the local crack band was not mesh-objective in our matrix-only bend
+    test (peak +5 % per halving of h: damage spreads along the tensile face over
+    many element rows before it localises, and that diffuse zone scales with h).
+    """
     for name, v in (("e_mpa", e_mpa), ("ft_mpa", ft_mpa), ("gc_n_per_mm", gc_n_per_mm)):
         if not (np.isfinite(v) and v > 0):
             raise ValueError(f"crack_band_exponential: {name} = {v!r}; must be > 0")
-    return CrackBand(float(e_mpa), float(ft_mpa), float(gc_n_per_mm))
+    law = CrackBand(float(e_mpa), float(ft_mpa), float(gc_n_per_mm),
+                    None if nonlocal_length_mm is None else float(nonlocal_length_mm))
+    if law.nonlocal_length_mm is not None:
+        law.softening_strain(law.band_width_mm())  # raises if the band would snap back
+    return law
+
+
+def nonlocal_averaging_matrix(centres_mm: np.ndarray, area_mm2: np.ndarray, mask: np.ndarray, length_mm: float):
+    """Sparse W with (W e)_i = sum_j A_j g(r_ij) e_j / sum_j A_j g(r_ij), g = exp(-r^2 / (2 l^2)),
+    over the elements in ``mask`` (neighbours within 3 l); rows outside ``mask`` are zero."""
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
+    idx = np.flatnonzero(mask)
+    tree = cKDTree(centres_mm[idx])
+    pairs = tree.query_pairs(3.0 * length_mm, output_type="ndarray")
+    i = np.concatenate((pairs[:, 0], pairs[:, 1], np.arange(idx.size)))
+    j = np.concatenate((pairs[:, 1], pairs[:, 0], np.arange(idx.size)))
+    r2 = np.sum((centres_mm[idx[i]] - centres_mm[idx[j]]) ** 2, axis=1)
+    w = area_mm2[idx[j]] * np.exp(-r2 / (2.0 * length_mm**2))
+    norm = np.bincount(i, weights=w, minlength=idx.size)
+    w = w / norm[i]
+    n = centres_mm.shape[0]
+    return sp.csr_matrix((w, (idx[i], idx[j])), shape=(n, n))
 
 
 def at1_length_scale_mm(gc_n_per_mm: float, e_mpa: float, sigma_c_mpa: float) -> float:

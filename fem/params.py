@@ -4,8 +4,9 @@ The shipped file ``fem/params/default.json`` is written by
 :func:`fem.calibrate.calibrate` and never edited by hand. Its fields (units
 in the names):
 
-- ``matrix``: ``e_mpa``, ``nu``, ``ft_mpa`` (crack-band tensile strength),
-  ``gc_n_per_mm`` (fracture energy);
+- ``matrix``: ``e_mpa``, ``nu``, ``ft_mpa`` (tensile strength of the
+  damage law), ``gc_n_per_mm`` (fracture energy), ``nonlocal_length_mm``
+  (averaging length of the equivalent strain; elements must be smaller);
 - ``diamond``: ``e_mpa``, ``nu`` (linear elastic, never cracks: its UCS of
   4.5-5.8 GPa is far above any stress in these tests);
 - ``interface``: ``k_n_per_mm3``, ``normal_strength_mpa``,
@@ -27,7 +28,7 @@ from .errors import FEMInputError
 DEFAULT_PATH = Path(__file__).parent / "params" / "default.json"
 
 REQUIRED = {
-    "matrix": ("e_mpa", "nu", "ft_mpa", "gc_n_per_mm"),
+    "matrix": ("e_mpa", "nu", "ft_mpa", "gc_n_per_mm", "nonlocal_length_mm"),
     "diamond": ("e_mpa", "nu"),
     "interface": ("k_n_per_mm3", "normal_strength_mpa", "shear_strength_mpa", "g1c_n_per_mm",
                   "g2c_n_per_mm", "bk_eta"),

@@ -106,11 +106,22 @@ class Model:
             # elements wider than the crack-band limit 2 E Gc / ft^2 would snap back locally; they
             # stay elastic (the size field keeps the band between the pins and the grain
             # surroundings below the limit; the count is reported as ``elastic_only_elements``)
-            too_big = self.element_size_mm >= 0.95 * self.crack_band.max_element_size_mm()
+            cb = self.crack_band
+            limit = cb.max_element_size_mm() if cb.nonlocal_length_mm is None else cb.nonlocal_length_mm
+            too_big = self.element_size_mm >= 0.95 * min(limit, cb.max_element_size_mm())
             self.crack_mask = self.matrix_mask & ~too_big
             self.elastic_only_elements = int(np.sum(self.matrix_mask & too_big))
             self.eps_s = np.full(self.kappa.shape, np.inf)
-            self.eps_s[self.crack_mask] = self.crack_band.softening_strain(self.element_size_mm[self.crack_mask])
+            width = self.element_size_mm[self.crack_mask] if cb.nonlocal_length_mm is None else \
+                np.full(int(self.crack_mask.sum()), cb.band_width_mm())
+            self.eps_s[self.crack_mask] = cb.softening_strain(width)
+            self.averaging = None
+            if cb.nonlocal_length_mm is not None:
+                from .models import nonlocal_averaging_matrix
+
+                cen = self.bulk.mesh.p[:, self.bulk.mesh.t].mean(axis=1).T
+                self.averaging = nonlocal_averaging_matrix(cen, self.bulk.area, self.crack_mask,
+                                                           cb.nonlocal_length_mm)
         self.damage = np.zeros(self.kappa.shape)
         self.kappa_prev = self.kappa.copy()
         self.damage_explicit = self.damage.copy()
@@ -127,6 +138,8 @@ class Model:
         else:
             eq = rankine_equivalent_strain(self.bulk.stress(u), self.crack_band.e_mpa)
             eq[~self.crack_mask] = 0.0
+            if self.averaging is not None:
+                eq = self.averaging @ eq
             kappa = np.maximum(self.kappa, eq)
             d = np.zeros_like(kappa)
             m = self.crack_mask

@@ -1,0 +1,65 @@
+"""Bend test with matrix fracture: mesh objectivity of the peak, the record, clear failures.
+
+Mesh objectivity (issue 4): the matrix-only bar meshed with h = 0.12, 0.09,
+0.06 mm in the band between the pins; the peak line force must agree within
+2 % (measured: 1263.1 and 1262.4 N/mm at h = 0.12 and 0.06 with the trial
+parameters, 0.06 %). The local crack band failed this test (peak +5 % per
+halving of h), which is why the matrix damage is nonlocal (docs/fem.md).
+"""
+
+import numpy as np
+import pytest
+
+from cases import get_layout
+from fem import api
+from fem.bend import run_bend
+from fem.errors import FEMConvergenceError
+
+
+def band(h):
+    return dict(h_far=0.6, h_band=h, h_grain=h, h_contact=0.1, band_half_mm=1.5, grain_edge_segments=3)
+
+
+@pytest.mark.slow
+def test_matrix_peak_is_mesh_objective(trial_params):
+    peaks = [run_bend(get_layout("matrix"), trial_params, band(h)).peak_line_force for h in (0.12, 0.09, 0.06)]
+    spread = (max(peaks) - min(peaks)) / np.mean(peaks)
+    assert spread < 0.02, f"peaks {peaks}"
+
+
+@pytest.mark.slow
+def test_matrix_bend_record(tmp_path, trial_params):
+    rec = api.run("matrix", params=trial_params, out_dir=tmp_path, progress=False)
+    assert rec.test == "bend" and rec.stiffness_definition == "load_pin_travel"
+    # a brittle bar: the TRS read by the beam formula lies above the tensile strength (modulus of rupture)
+    # but well within twice it
+    assert 1.0 < rec.trs_mpa / trial_params["matrix"]["ft_mpa"] < 2.0
+    assert rec.peak_force_n == pytest.approx(max(rec.force_n))
+    assert rec.extra["termination"] in ("force_drop", "broken_after_peak")
+    # the crack runs up from the tensile face near midspan
+    path = np.array(rec.crack_path_mm)
+    assert path.shape[0] >= 5
+    assert np.all(np.abs(path[:, 0] - 15.0) < 1.5)
+    assert path[:, 1].min() < 0.2
+    # pin-travel stiffness below the gauge one (contact indentation), both of the order of Timoshenko's
+    kg = rec.extra["stiffness_midspan_gauge_n_per_mm"] / rec.thickness_mm
+    kp = rec.stiffness_n_per_mm / rec.thickness_mm
+    assert 500 < kp < kg < 720
+    assert (tmp_path / "result.json").is_file() and (tmp_path / "fem.pvd").is_file()
+
+
+def test_non_converging_step_raises_a_clear_error(trial_params, monkeypatch):
+    """Before the peak, a step that fails at the smallest step size stops the run with an error
+    that names the pin travel; it never returns a silent result."""
+    from fem import solve
+
+    real = solve.Model.solve_step
+
+    def failing(self, control, max_iter=None, u0=None):
+        ok, u, info, st = real(self, control, max_iter, u0)
+        return (ok and control["load"] < 0.5), u, info, st
+
+    monkeypatch.setattr(solve.Model, "solve_step", failing)
+    coarse = band(0.3) | {"h_contact": 0.3}
+    with pytest.raises(FEMConvergenceError, match=r"pin travel 0\.[45]\d* mm did not converge at the smallest step"):
+        run_bend(get_layout("matrix"), trial_params, coarse)
