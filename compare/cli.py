@@ -6,6 +6,7 @@
     dtrs run CASE|SPEC --solver S   one virtual test; result.json and VTK in --out
     dtrs sweep SERIES|CASE...       many runs on dask.distributed, resumable
     dtrs calibrate SOLVER --out F   run a solver's calibration, write its parameter file
+    dtrs compare [CASE]             DEM and FEM on one case and the matrix, beside the paper
 
 Every subcommand takes --help; --json prints machine-readable output.
 A bad case name, spec or file exits with status 2 and a message that names
@@ -138,6 +139,22 @@ def cmd_sweep(args) -> int:
     return 1 if any(it.status == "failed" for it in items) else 0
 
 
+def cmd_compare(args) -> int:
+    from .crosscheck import crosscheck, format_crosscheck
+
+    c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=tuple(args.solver or ("dem", "fem")),
+                   workers=args.workers, progress=not args.quiet)
+    if args.json:
+        print(json.dumps(c.to_dict(), indent=1))
+    else:
+        from .sweep import case_dir_name
+
+        print(format_crosscheck(c))
+        print(f"\nreport: {args.out}/{case_dir_name(args.case)}/crosscheck.json and crosscheck.png; "
+              f"runs (result.json, VTK) under {args.out}/dem and {args.out}/fem")
+    return 1 if c.failures else 0
+
+
 def cmd_calibrate(args) -> int:
     from .runner import solver_api
 
@@ -219,6 +236,22 @@ def build_parser() -> argparse.ArgumentParser:
     p_sweep.add_argument("--quiet", action="store_true")
     p_sweep.add_argument("--json", action="store_true")
     p_sweep.set_defaults(func=cmd_sweep)
+
+    p_cmp = sub.add_parser("compare", help="cross-check DEM and FEM on one case (the main job)",
+                           description="Run the DEM and the FEM on a case and on the matrix-only bar, and print "
+                                       "TRS, D_TRS and stiffness of both beside the paper's lab and PFC2D numbers, "
+                                       "with the distance between their crack paths and the grains both debonded. "
+                                       "Writes crosscheck.json, crosscheck.png and every run's result.json/VTK "
+                                       "under --out; a rerun reuses finished runs.")
+    p_cmp.add_argument("case", nargs="?", default="verify-30-40-c50", metavar="CASE|SPEC",
+                       help="default: verify-30-40-c50 (the paper's Table 5 segment)")
+    p_cmp.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
+    p_cmp.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
+    p_cmp.add_argument("--out", metavar="DIR", default="out/compare", help="default: out/compare")
+    p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p_cmp.add_argument("--quiet", action="store_true")
+    p_cmp.add_argument("--json", action="store_true")
+    p_cmp.set_defaults(func=cmd_compare)
 
     p_cal = sub.add_parser("calibrate", help="run a solver's calibration and write its parameter file",
                            description="Calibrate a solver against the paper's lab data (Tables 1-3) and write "

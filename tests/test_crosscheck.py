@@ -1,0 +1,54 @@
+"""The cross-check report: D_TRS against each solver's own matrix, the paper beside it."""
+
+import json
+
+import pytest
+
+from cases import ResultRecord, get_layout
+from compare.crosscheck import crosscheck, format_crosscheck
+
+
+def fake_run(case, solver, test, resolution, seed, params, out_dir, force, progress):
+    """A pretend solver whose TRS falls 1 MPa per mm of contact length from its own sigma0."""
+    layout = get_layout(case)
+    sigma0 = {"dem": 1000.0, "fem": 1100.0}[solver]
+    trs = sigma0 - layout.l_total_mm
+    force = layout.specimen.force_from_trs_n(trs)
+    shift = {"dem": 0.0, "fem": 0.3}[solver]
+    rec = ResultRecord(test=test, solver=solver, case=layout.label, resolution=resolution,
+                       layout_hash=layout.content_hash(), thickness_mm=12.0, deflection_mm=[0.0, 0.1, 0.2],
+                       force_n=[0.0, force / 2, force], peak_force_n=force, trs_mpa=trs,
+                       stiffness_n_per_mm={"dem": 5500.0, "fem": 5000.0}[solver],
+                       stiffness_definition="load_pin_travel",
+                       crack_path_mm=[[15.0 + shift, 0.0], [15.0 + shift, 6.0]],
+                       debonded_grains=[1, 2] if solver == "dem" else [2, 3], wall_s=0.1, seed=seed)
+    rec.save(out_dir / "result.json")
+    return rec, False
+
+
+def test_crosscheck_report(tmp_path):
+    c = crosscheck("dist-D1", out_root=tmp_path, workers=2, processes=False, run=fake_run, progress=False)
+    l_total = get_layout("dist-D1").l_total_mm
+    assert c.solvers["dem"].d_trs_pct == pytest.approx(l_total / 1000.0 * 100)
+    assert c.solvers["fem"].d_trs_pct == pytest.approx(l_total / 1100.0 * 100)
+    assert c.stiffness_dem_vs_fem == pytest.approx(0.1)
+    assert c.crack_path_mean_mm == pytest.approx(0.3) and c.debond_jaccard == pytest.approx(1 / 3)
+    # the paper's Table 7 D1: PFC2D 788 MPa, 24.7 %
+    assert c.paper["pfc2d_trs_mpa"] == 788 and c.paper["pfc2d_d_trs_pct"] == 24.7
+    saved = json.loads((tmp_path / "dist-D1" / "crosscheck.json").read_text())
+    assert saved["solvers"]["dem"]["trs_mpa"] == pytest.approx(1000.0 - l_total)
+    assert (tmp_path / "dist-D1" / "crosscheck.png").stat().st_size > 10_000
+    text = format_crosscheck(c)
+    assert "D_TRS" in text and "+10.0 %" in text and "788" in text
+
+
+def test_crosscheck_keeps_failures(tmp_path):
+    def failing(case, solver, **kw):
+        if solver == "fem" and case != "matrix":
+            raise RuntimeError("did not converge")
+        return fake_run(case, solver, **kw)
+
+    c = crosscheck("conc-25", out_root=tmp_path, workers=1, processes=False, run=failing, progress=False)
+    assert "fem/conc-25" in c.failures and "did not converge" in c.failures["fem/conc-25"]
+    assert c.solvers["fem"].trs_mpa is None and c.solvers["dem"].trs_mpa is not None
+    assert c.stiffness_dem_vs_fem is None
