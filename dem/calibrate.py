@@ -12,10 +12,15 @@ contact bonds with E_c = 10 E_pb beside soft, strong parallel bonds). With
 sigma_pb = 3e8 / 6.8e8 / 7.6e8 Pa and did not fail within 6 mm of pin
 travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/dem.md).
 
-1. **Moduli.** An elastic (unbreakable) uniaxial compression gives the
-   packing's E; the matrix contact and parallel-bond moduli are scaled
-   together by E_target / E (exact: the elastic response is linear in them).
-   The boundary family takes the matrix moduli.
+1. **Moduli.** The lab E is a bending modulus (Table 1, "Ec" from the
+   three-point bend), so the packing's bending modulus is fitted: an elastic
+   (unbreakable) bend of the matrix bar gives the midspan-gauge stiffness,
+   Timoshenko's beam turns it into E (nu from an elastic compression), and
+   the matrix contact and parallel-bond moduli are scaled together by
+   E_target / E (exact: the elastic response is linear in them). The boundary
+   family takes the matrix moduli. The compression E is reported: it is
+   larger, because the contact springs add to the bonds in compression only
+   (a bimodular packing).
 2. **Strength.** All matrix strengths are scaled together (their ratios
    kept) to hit the matrix bar's TRS, by :func:`solve_scale` (power-law
    steps, then bisection once bracketed; the file keeps the best *measured*
@@ -54,6 +59,18 @@ def _run(layout, test, level_name, level, seed, progress, protocol=None):
     from .api import run
     return run(layout, test=test, resolution=level_name, seed=seed, params=_doc({level_name: level}, {}),
                progress=progress, vtk=False, protocol=protocol)
+
+
+def _bending_e(level_name, level, seed, progress):
+    """Bending modulus of the packing: the E for which Timoshenko's beam matches the elastic
+    midspan-gauge stiffness of the matrix bar (nu from an elastic compression); returns (E GPa, nu)."""
+    from .virtual.bend import BendProtocol, gauge_stiffness_elastic, modulus_from_line_stiffness
+    e_c, nu = _elastic_e(level_name, level, seed, progress)
+    layout = get_layout("matrix")
+    rec = _run(layout, "bend", level_name, P.unbreakable_level(level), seed, progress, BendProtocol(max_travel_mm=0.8))
+    spec = layout.specimen
+    k_line = gauge_stiffness_elastic(rec) / (1e-6 * spec.thickness_mm)    # N/mm (3D) -> N/m per m
+    return modulus_from_line_stiffness(k_line, nu, spec.span_mm * 1e-3, spec.height_mm * 1e-3) / 1e9, nu
 
 
 def _elastic_e(level_name, level, seed, progress):
@@ -135,15 +152,18 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     """Calibrate one level; returns (family blocks, history)."""
     level = start_level(structure)
     hist: dict = {"targets": TARGETS, "structure": structure, "steps": []}
-    # 1. moduli (matrix; the boundary takes the matrix moduli)
-    e0, nu0 = _elastic_e(level_name, level, seed, progress)
-    f = TARGETS["e_gpa"] / e0
+    # 1. moduli (matrix; the boundary takes the matrix moduli), to the lab's *bending* modulus
+    e_b0, nu0 = _bending_e(level_name, level, seed, progress)
+    f = TARGETS["e_gpa"] / e_b0
     for k in ("contact_modulus_pa", "pb_modulus_pa"):
         level["matrix"][k] *= f
         level["boundary"][k] = level["matrix"][k]
-    e1, nu1 = _elastic_e(level_name, level, seed, progress)
-    hist["steps"].append({"step": "moduli", "e_start_gpa": e0, "scale": f, "e_after_gpa": e1, "nu": nu1})
-    log(f"[{level_name}] moduli x{f:.4g}: E {e0:.3g} -> {e1:.4g} GPa (target {TARGETS['e_gpa']}), nu {nu1:.3g}")
+    e_b1, nu1 = _bending_e(level_name, level, seed, progress)
+    e_c1, _ = _elastic_e(level_name, level, seed, progress)
+    hist["steps"].append({"step": "moduli", "e_bending_start_gpa": e_b0, "scale": f, "e_bending_after_gpa": e_b1,
+                          "nu_compression": nu1, "e_compression_after_gpa": e_c1})
+    log(f"[{level_name}] moduli x{f:.4g}: E(bending) {e_b0:.4g} -> {e_b1:.4g} GPa (target {TARGETS['e_gpa']}), "
+        f"E(compression) {e_c1:.4g} GPa, nu {nu1:.3g}")
     # 2. matrix strength from the TRS of the matrix bar
     matrix = get_layout("matrix")
 
@@ -165,7 +185,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     rec = _run(matrix, "compression", level_name, level, seed, progress)
     hist["steps"].append({"step": "ucs", "ucs_mpa": rec.ucs_mpa, "e_gpa": rec.e_gpa, "nu": rec.nu})
     log(f"[{level_name}] UCS {rec.ucs_mpa} MPa (lab {TARGETS['ucs_mpa']}), E(10-40 % of peak) {rec.e_gpa} GPa")
-    hist["result"] = {"e_elastic_gpa": e1, "nu_elastic": nu1, "trs_mpa": trs, "ucs_mpa": rec.ucs_mpa,
+    hist["result"] = {"e_bending_gpa": e_b1, "e_compression_elastic_gpa": e_c1, "nu_elastic": nu1, "trs_mpa": trs, "ucs_mpa": rec.ucs_mpa,
                       "e_compression_secant_gpa": rec.e_gpa}
     # 4. boundary strength from grit shear at H = 230 um
     grit = get_layout("grit-h230")

@@ -35,8 +35,11 @@ SKIN_FACTOR = 0.2         # Verlet skin, fraction of the mean radius
 
 
 def threads_for(n_particles: int) -> int:
-    """Threads for a run: ``DTRS_DEM_THREADS`` if set, else 1 below 15k particles (measured: on
-    the shared 2-core machine a second thread did not pay off at 4.6k particles), else numba's."""
+    """Threads for a run: ``DTRS_DEM_THREADS`` if set, else 1.
+
+    Measured on the shared 2-core machine (bench/dem_kernels.py): one thread 28.8 M bond-steps/s at
+    18k discs, two threads 1.5 M while another process held a core (each parallel region waits for
+    the descheduled thread). Ask for 2 only on an otherwise idle machine."""
     env = os.environ.get("DTRS_DEM_THREADS")
     if env:
         try:
@@ -46,7 +49,7 @@ def threads_for(n_particles: int) -> int:
         if k < 1:
             raise ValueError(f"DTRS_DEM_THREADS = {env!r}: allowed a positive integer")
         return min(k, numba.config.NUMBA_NUM_THREADS)
-    return 1 if n_particles < 15000 else numba.config.NUMBA_NUM_THREADS
+    return 1
 
 
 class Simulation:

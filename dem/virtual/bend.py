@@ -127,3 +127,24 @@ def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool =
         "debonded_grains": debonded_grains(sim),
         "protocol": p.__dict__.copy(),
     }
+
+
+def timoshenko_line_stiffness(e_pa: float, nu: float, span_m: float, h_m: float, kappa: float = 5.0 / 6.0) -> float:
+    """Midspan stiffness of a simply supported beam under a central load, per unit thickness (N/m per m).
+
+    1/k = L^3 / (48 E I) + L / (4 kappa G A), I = h^3 / 12, A = h, G = E / (2 (1 + nu))  (Timoshenko)."""
+    g = e_pa / (2.0 * (1.0 + nu))
+    return 1.0 / (span_m**3 / (48.0 * e_pa * h_m**3 / 12.0) + span_m / (4.0 * kappa * g * h_m))
+
+
+def modulus_from_line_stiffness(k_line: float, nu: float, span_m: float, h_m: float, kappa: float = 5.0 / 6.0) -> float:
+    """Inverse of :func:`timoshenko_line_stiffness` for E (Pa): E = k [L^3 / (4 h^3) + L (1 + nu) / (2 kappa h)]."""
+    return k_line * (span_m**3 / (4.0 * h_m**3) + span_m * (1.0 + nu) / (2.0 * kappa * h_m))
+
+
+def gauge_stiffness_elastic(rec, lo_mm: float = 0.25, hi_mm: float = 0.65) -> float:
+    """Midspan-gauge stiffness (N/mm, 3D) of an elastic bend record, fitted past the start-up transient."""
+    g = np.array(rec.extra["midspan_gauge_mm"])
+    f = np.array(rec.force_n)
+    sel = (g > lo_mm) & (g < hi_mm)
+    return float(np.polyfit(g[sel], f[sel], 1)[0])

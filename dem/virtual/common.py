@@ -37,10 +37,17 @@ def initial_slope(x: np.ndarray, y: np.ndarray, lo: float = 0.1, hi: float = 0.4
 
 
 def broken_bond_table(sim) -> list[dict]:
-    """Broken bonds: position (mm), time (s), family and mode of the last failure."""
+    """Broken bonds: position in the undeformed specimen (x_mm, y_mm: the contact point of the pair
+    in the reference configuration, what the crack path and the FEM compare with), position at the
+    time of breaking (x_at_break_mm, y_at_break_mm), time (s), family and mode of the last failure."""
     out = []
+    x0 = sim.x0
     for b in sim.broken():
-        out.append({"x_mm": float(sim.brk_xy[b, 0] / MM), "y_mm": float(sim.brk_xy[b, 1] / MM),
+        i, j = sim.bi[b], sim.bj[b]
+        d = x0[j] - x0[i]
+        p = x0[i] + d * (sim.r[i] / (sim.r[i] + sim.r[j]))
+        out.append({"x_mm": float(p[0] / MM), "y_mm": float(p[1] / MM),
+                    "x_at_break_mm": float(sim.brk_xy[b, 0] / MM), "y_at_break_mm": float(sim.brk_xy[b, 1] / MM),
                     "time_s": float(sim.brk_step[b] * sim.dt), "family": FAMILIES[int(sim.bfam[b])],
                     "mode": MODE_NAMES.get(int(sim.brk_mode[b]), "unknown")})
     return out

@@ -8,15 +8,8 @@ import pytest
 from cases import get_layout
 from dem import params as P
 from dem.api import run
-from dem.virtual.bend import BendProtocol
+from dem.virtual.bend import BendProtocol, gauge_stiffness_elastic, modulus_from_line_stiffness, timoshenko_line_stiffness
 from dem.virtual.compression import CompressionProtocol
-
-
-def timoshenko_line_stiffness(e_pa, nu, span_m, h_m, kappa=5.0 / 6.0):
-    """Midspan stiffness of a simply supported beam under a central load, per unit thickness (N/m per m):
-    1/k = L^3 / (48 E I) + L / (4 kappa G A), I = h^3 / 12, A = h, G = E / (2 (1 + nu))."""
-    g = e_pa / (2.0 * (1.0 + nu))
-    return 1.0 / (span_m**3 / (48.0 * e_pa * h_m**3 / 12.0) + span_m / (4.0 * kappa * g * h_m))
 
 
 @pytest.mark.slow
@@ -37,10 +30,15 @@ def test_elastic_beam_stiffness_matches_timoshenko(start_params):
     spec = get_layout("matrix").specimen
     k_line = timoshenko_line_stiffness(comp.e_gpa * 1e9, comp.nu, spec.span_mm * 1e-3, spec.height_mm * 1e-3)
     k_theory = k_line * 1e-6 * spec.thickness_mm          # N per mm of deflection on a bar thickness_mm wide
-    g = np.array(bend.extra["midspan_gauge_mm"])
-    f = np.array(bend.force_n)
-    sel = (g > 0.25) & (g < 0.65)
-    k_gauge = np.polyfit(g[sel], f[sel], 1)[0]
+    k_gauge = gauge_stiffness_elastic(bend)
     assert bend.stiffness_definition == "load_pin_travel"
     assert bend.stiffness_n_per_mm < k_gauge               # pin travel includes the indentation at the pins
     assert 0.70 < k_gauge / k_theory < 1.05, (k_gauge, k_theory, comp.e_gpa, comp.nu)
+
+
+def test_timoshenko_inverse():
+    k = timoshenko_line_stiffness(13.8e9, 0.2, 0.025, 0.006)
+    assert modulus_from_line_stiffness(k, 0.2, 0.025, 0.006) == pytest.approx(13.8e9, rel=1e-12)
+    # slender limit: bending term only, k = 48 E I / L^3
+    k_slender = timoshenko_line_stiffness(1e9, 0.3, 1.0, 0.001)
+    assert k_slender == pytest.approx(48 * 1e9 * 1e-9 / 12, rel=1e-4)

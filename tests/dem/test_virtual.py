@@ -28,7 +28,9 @@ def test_segment_bend_record_crack_and_vtk(tmp_path):
     assert rec.extra["stiffness_midspan_gauge_n_per_mm"] > rec.stiffness_n_per_mm
     assert len(rec.crack_path_mm) >= 3
     xs = np.array([p[0] for p in rec.crack_path_mm])
+    ys = np.array([p[1] for p in rec.crack_path_mm])
     assert np.all(np.abs(xs - 15.0) < 12.5)                # inside the span
+    assert np.all((ys >= 0) & (ys <= 6.0))                 # reference (undeformed) coordinates
     assert rec.extra["n_broken_bonds"] > 0
     assert (tmp_path / "result.json").is_file()
     assert (tmp_path / "dem_bend_particles.pvd").is_file() and (tmp_path / "dem_bend_bonds.pvd").is_file()
