@@ -83,11 +83,12 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
 
 
 class _Frames:
-    """Write VTK frames sparingly: every 1/10 of the elastic peak travel or 0.1 of new damage."""
+    """Write VTK frames sparingly: every ``spacing`` of travel, or when the summed damage has grown
+    by a quarter since the last frame; at most ``max_frames`` (the final state is written apart)."""
 
-    def __init__(self, writer, spacing):
-        self.writer, self.spacing = writer, spacing
-        self.last_t, self.last_d = -np.inf, -1.0
+    def __init__(self, writer, spacing, max_frames: int = 40):
+        self.writer, self.spacing, self.max_frames = writer, spacing, max_frames
+        self.last_t, self.last_d = -np.inf, 0.0
 
     def __call__(self, k, model, info, res, t=None):
         if self.writer is None:
@@ -96,7 +97,9 @@ class _Frames:
             self.writer.fmesh = res.fmesh
         t = res.travel_mm[-1] if t is None else t
         dsum = float(np.sum(model.damage)) + (float(np.sum(model.coh_damage)) if model.coh_damage is not None else 0)
-        if t - self.last_t >= self.spacing or dsum - self.last_d > 5.0:
+        if len(self.writer.entries) >= self.max_frames:
+            return
+        if t - self.last_t >= self.spacing or dsum > 1.25 * self.last_d + 1.0:
             self.writer.write(t, model)
             self.last_t, self.last_d = t, dsum
 

@@ -164,6 +164,7 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
     peak = f0
     u_prev, travel_prev = np.zeros_like(model.u), 0.0
     res.imex_capped_steps = 0
+    rejected_err = None
     bar = _progress(progress, travel_peak_est)
     try:
         while True:
@@ -177,8 +178,15 @@ def run_bend(layout: Layout, params: dict, resolution="coarse", fracture: bool =
             if ok:
                 implicit = model.implicit_histories(u)
                 err = imex_error(model, implicit, damage_step_tol / interface_step_tol)
-                if err > damage_step_tol and not at_min:
+                # a gap that does not shrink with the step is a local snap-back (a cohesive point or
+                # an element whose damage jumps whatever the step), not a discretisation error:
+                # accept it instead of halving down to the smallest step
+                jump = rejected_err is not None and err > 0.7 * rejected_err
+                if err > damage_step_tol and not at_min and not jump:
+                    rejected_err = err
                     ok = False
+                else:
+                    rejected_err = None
             if not ok:
                 log.info("bend: step to %.6g mm rejected (converged=%s, iterations %d, residual %.3g, "
                          "imex damage error %.3g)", trial, st.residual < model.tol, st.iterations, st.residual, err)
