@@ -156,6 +156,10 @@ def crack_band_exponential(e_mpa: float, ft_mpa: float, gc_n_per_mm: float,
     return law
 
 
+#: largest number of element pairs the explicit nonlocal matrix may hold (default level: ~1e8)
+MAX_NONLOCAL_PAIRS = 1.5e8
+
+
 def nonlocal_averaging_matrix(centres_mm: np.ndarray, area_mm2: np.ndarray, mask: np.ndarray, length_mm: float):
     """Sparse W with (W e)_i = sum_j A_j g(r_ij) e_j / sum_j A_j g(r_ij), g = exp(-r^2 / (2 l^2)),
     over the elements in ``mask`` (neighbours within 3 l); rows outside ``mask`` are zero."""
@@ -163,6 +167,13 @@ def nonlocal_averaging_matrix(centres_mm: np.ndarray, area_mm2: np.ndarray, mask
     from scipy.spatial import cKDTree
 
     idx = np.flatnonzero(mask)
+    # pairs within 3 l: ~ n * pi (3 l)^2 / mean area; the explicit matrix needs ~40 bytes a pair
+    estimate = idx.size * np.pi * 9.0 * length_mm**2 / max(float(np.mean(area_mm2[idx])), 1e-300)
+    if estimate > MAX_NONLOCAL_PAIRS:
+        raise ValueError(
+            f"nonlocal averaging: ~{estimate:.3g} element pairs within 3 l = {3 * length_mm:g} mm on this mesh "
+            f"(limit {MAX_NONLOCAL_PAIRS:.3g}, about {40 * MAX_NONLOCAL_PAIRS / 1e9:.0f} GB); the 'fine' level is "
+            "too fine for the explicit averaging matrix -- use 'coarse' or 'default' (see docs/fem.md)")
     tree = cKDTree(centres_mm[idx])
     pairs = tree.query_pairs(3.0 * length_mm, output_type="ndarray")
     i = np.concatenate((pairs[:, 0], pairs[:, 1], np.arange(idx.size)))

@@ -65,3 +65,12 @@ def test_non_converging_step_raises_a_clear_error(trial_params, monkeypatch):
     coarse = band(0.3) | {"h_contact": 0.3}
     with pytest.raises(FEMConvergenceError, match=r"pin travel 0\.[45]\d* mm did not converge at the smallest step"):
         run_bend(get_layout("matrix"), trial_params, coarse)
+
+
+def test_fine_level_is_refused_clearly(trial_params):
+    """The explicit nonlocal matrix at the fine level would hold ~4e8 pairs: a clear ValueError, not
+    an out-of-memory crash (a known limit, docs/fem.md)."""
+    from fem.bend import build_bend_model
+
+    with pytest.raises(ValueError, match="too fine for the explicit averaging matrix"):
+        build_bend_model(get_layout("matrix"), trial_params, "fine")
