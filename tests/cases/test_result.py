@@ -52,3 +52,15 @@ def test_unknown_field_and_schema_version():
         ResultRecord.from_dict({**data, "colour": 1})
     with pytest.raises(ResultError, match="schema_version"):
         ResultRecord.from_dict({**data, "schema_version": 99})
+
+
+def test_saved_record_is_readable_by_others(tmp_path):
+    import os
+    import stat
+
+    umask = os.umask(0o022)
+    try:
+        path = make().save(tmp_path / "result.json")
+    finally:
+        os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
