@@ -8,6 +8,10 @@ thickness). The record stores 3D-equivalent forces, line force times
 ``thickness_mm`` (12 mm for the paper's lab bars), so ``peak_force_n`` reads
 like a test machine; ``trs_mpa`` does not depend on the thickness.
 
+Crack path: ``crack_path_mm`` is a polyline in the *undeformed* (reference)
+coordinates of the specimen, mm, from the tensile face up, so paths of two
+solvers compare without their (different) deflections.
+
 Stiffness: ``stiffness_n_per_mm`` is the initial slope of the 3D-equivalent
 force against the deflection named in ``stiffness_definition``:
 ``"load_pin_travel"`` (travel of the loading pin, what a crosshead reads) or
@@ -73,6 +77,8 @@ class ResultRecord:
             value = getattr(self, name)
             if value not in allowed:
                 raise ResultError(f"ResultRecord.{name} = {value!r}: allowed {list(allowed)}")
+        if not isinstance(self.case, str) or not self.case:
+            raise ResultError(f"ResultRecord.case = {self.case!r}: must be a catalogue name or spec string")
         if self.stiffness_definition is not None and self.stiffness_definition not in STIFFNESS_DEFINITIONS:
             raise ResultError(
                 f"ResultRecord.stiffness_definition = {self.stiffness_definition!r}: "

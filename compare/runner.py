@@ -4,8 +4,10 @@ The solvers never import each other; this module is the one place that
 picks a solver by name. Each solver package exposes ``<solver>.api.run``
 and ``<solver>.api.calibrate`` with the signatures below.
 
-Rerunning with the same inputs returns the record already on disk instead
-of recomputing (records are written atomically, so a record on disk is a
+Each solver also exposes ``<solver>.api.params_hash(params, resolution)``,
+the hash its records carry. Rerunning with the same inputs (layout, test,
+resolution, seed and parameter content) returns the record already on disk
+instead of recomputing (records are written atomically, so a record on disk is a
 finished one); ``force=True`` recomputes.
 """
 
@@ -40,8 +42,9 @@ def check_run_args(test: str, resolution: str, seed) -> None:
 
 
 def finished_record(out_dir: Path, layout: Layout, solver: str, test: str, resolution: str, seed: int,
-                    params_source: str | None) -> ResultRecord | None:
-    """The record in out_dir if it was made from exactly these inputs, else None."""
+                    params_hash: str) -> ResultRecord | None:
+    """The record in out_dir if it was made from exactly these inputs (layout, solver, test,
+    resolution, seed and the content of the parameters), else None."""
     path = Path(out_dir) / RESULT_FILE
     if not path.is_file():
         return None
@@ -50,8 +53,7 @@ def finished_record(out_dir: Path, layout: Layout, solver: str, test: str, resol
     except (CasesError, ValueError):
         return None
     same = (rec.layout_hash == layout.content_hash() and rec.solver == solver and rec.test == test
-            and rec.resolution == resolution and rec.seed == seed
-            and (params_source is None or rec.params_source == str(params_source)))
+            and rec.resolution == resolution and rec.seed == seed and rec.params_hash == params_hash)
     return rec if same else None
 
 
@@ -62,9 +64,10 @@ def run_case(case: str | Layout, solver: str, test: str = "bend", resolution: st
     check_run_args(test, resolution, seed)
     layout = case if isinstance(case, Layout) else get_layout(case)
     api = solver_api(solver)
-    params_source = str(params) if isinstance(params, (str, Path)) else None
     if out_dir is not None and not force:
-        rec = finished_record(Path(out_dir), layout, solver, test, resolution, seed, params_source)
+        # the hash of the parameters' content, so a recalibrated default file is not mistaken for the old one
+        rec = finished_record(Path(out_dir), layout, solver, test, resolution, seed,
+                              api.params_hash(params, resolution))
         if rec is not None:
             return rec, True
     rec = api.run(layout, test=test, resolution=resolution, seed=seed, params=params,

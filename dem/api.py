@@ -97,14 +97,14 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
                   "model": sim.model.stats, "grain_model": grain_model, "local_damping": sim.alpha,
                   "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads})
     if test == "compression":
-        rec = ResultRecord(test=test, solver="dem", case=layout.name, resolution=resolution,
+        rec = ResultRecord(test=test, solver="dem", case=layout.label, resolution=resolution,
                            layout_hash=layout.content_hash(), thickness_mm=spec.thickness_mm,
                            deflection_mm=out["deflection_mm"],
                            force_n=[f * spec.thickness_mm for f in out["force_n_per_mm"]],
                            peak_force_n=max(out["force_n_per_mm"]) * spec.thickness_mm,
                            ucs_mpa=out["ucs_mpa"], e_gpa=out["e_gpa"], nu=out["nu"])
     else:
-        rec = ResultRecord(test=test, solver="dem", case=layout.name, resolution=resolution,
+        rec = ResultRecord(test=test, solver="dem", case=layout.label, resolution=resolution,
                            layout_hash=layout.content_hash(), thickness_mm=spec.thickness_mm,
                            deflection_mm=out["deflection_mm"], force_n=out["force_n"],
                            peak_force_n=out["peak_force_n"], trs_mpa=out.get("trs_mpa"),
@@ -128,3 +128,10 @@ def calibrate(out_path, resolutions=("coarse",), progress=True) -> dict:
     """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``."""
     from .calibrate import calibrate as _calibrate
     return _calibrate(out_path, resolutions=resolutions, progress=progress)
+
+
+def params_hash(params=None, resolution="coarse") -> str:
+    """The params_hash a run with these parameters at this level records (for resuming work)."""
+    check_resolution(resolution)
+    doc, _ = P.load(params, level=resolution)
+    return P.params_hash(doc["levels"][resolution])

@@ -124,7 +124,7 @@ def _run_bend(layout, p, resolution, progress, writer) -> ResultRecord:
     k_gauge = initial_stiffness(res.gauge_mm, f3d)
     ipeak = int(np.argmax(res.line_force_n_per_mm))
     return ResultRecord(
-        test="bend", solver="fem", case=layout.name or layout.spec or "layout", resolution=_res_name(resolution),
+        test="bend", solver="fem", case=layout.label, resolution=_res_name(resolution),
         layout_hash=layout.content_hash(), thickness_mm=b,
         deflection_mm=[float(x) for x in res.travel_mm], force_n=f3d,
         peak_force_n=float(peak_line * b), trs_mpa=float(sp.trs_from_line_force_mpa(peak_line)),
@@ -163,7 +163,7 @@ def _run_grit(layout, p, resolution, progress, writer) -> ResultRecord:
     f3d = [float(f * b) for f in res.line_force_n_per_mm]
     debonded = res.model.cohesive.debonded_grains(res.model.coh_damage)
     return ResultRecord(
-        test="grit_shear", solver="fem", case=layout.name or layout.spec or "grit", resolution=_res_name(resolution),
+        test="grit_shear", solver="fem", case=layout.label, resolution=_res_name(resolution),
         layout_hash=layout.content_hash(), thickness_mm=b, deflection_mm=[float(x) for x in res.push_mm],
         force_n=f3d, peak_force_n=float(max(f3d)), critical_force_n=float(res.critical_line_force * b),
         debonded_grains=debonded,
@@ -182,3 +182,9 @@ def calibrate(out_path, resolutions=("coarse",), progress=True) -> dict:
     from .calibrate import calibrate as _calibrate
 
     return _calibrate(out_path, resolutions=resolutions, progress=progress)
+
+
+def params_hash(params=None, resolution="coarse") -> str:
+    """The params_hash a run with these parameters records (for resuming work)."""
+    p, _ = params_mod.load(params)
+    return params_mod.params_hash(p)

@@ -39,6 +39,7 @@ def test_json_round_trip(tmp_path):
     (dict(crack_path_mm=[[1.0, 2.0, 3.0]]), "must be [x_mm, y_mm]"),
     (dict(trs_mpa=float("nan")), "ResultRecord.trs_mpa"),
     (dict(thickness_mm=0), "thickness_mm = 0"),
+    (dict(case=None), "ResultRecord.case = None"),
 ])
 def test_validation(kw, fragment):
     with pytest.raises(ResultError) as info:
