@@ -21,7 +21,6 @@ midspan gauge (bottom-face deflection at midspan relative to the supports).
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -29,12 +28,11 @@ import numpy as np
 
 from cases import Layout
 
-from .cohesive import CohesiveOperator
 from .contact import ContactOperator, RigidPin
-from .elastic import BulkOperator
 from .errors import FEMConvergenceError
 from .mesh import FEMMesh, build_mesh
-from .models import bilinear_mixed_mode, crack_band_exponential
+from .operators import material_operators
+from .models import crack_band_exponential
 from .solve import Model
 
 log = logging.getLogger(__name__)
@@ -61,16 +59,8 @@ def build_bend_model(layout: Layout, params: dict, resolution="coarse", fracture
     sp = layout.specimen
     fmesh = fmesh or build_mesh(layout, resolution)
     mesh = fmesh.mesh
-    nt = mesh.t.shape[1]
-    is_matrix = fmesh.grain_of_element < 0
-    mat, dia = params["matrix"], params["diamond"]
-    e = np.where(is_matrix, mat["e_mpa"], dia["e_mpa"]).astype(float)
-    nu = np.where(is_matrix, mat["nu"], dia["nu"]).astype(float)
-    bulk = BulkOperator(mesh, e, nu)
-    itf = params["interface"]
-    law = bilinear_mixed_mode(itf["k_n_per_mm3"], itf["normal_strength_mpa"], itf["shear_strength_mpa"],
-                              itf["g1c_n_per_mm"], itf["g2c_n_per_mm"], itf["bk_eta"])
-    coh = CohesiveOperator(fmesh.interface, law, bulk.ndofs) if fmesh.interface.count else None
+    bulk, coh, is_matrix = material_operators(fmesh, params)
+    mat = params["matrix"]
     pins = []
     centres = sp.pin_centres_mm()
     r = sp.pin_radius_mm

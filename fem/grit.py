@@ -23,11 +23,9 @@ import numpy as np
 
 from cases import Layout
 
-from .cohesive import CohesiveOperator
-from .elastic import BulkOperator
 from .errors import FEMConvergenceError, FEMInputError
 from .mesh import FEMMesh, build_mesh, check_resolution
-from .models import bilinear_mixed_mode
+from .operators import material_operators
 from .solve import Model
 
 PUSH_HEIGHT_MM = 0.1  # LH in the paper: 100 um above the bond level
@@ -60,15 +58,7 @@ def build_grit_model(layout: Layout, params: dict, resolution="coarse"):
                             "(a grit:h_um=...,size_um=... layout)")
     fmesh = build_mesh(layout, grit_resolution(resolution))
     mesh = fmesh.mesh
-    is_matrix = fmesh.grain_of_element < 0
-    mat, dia = params["matrix"], params["diamond"]
-    e = np.where(is_matrix, mat["e_mpa"], dia["e_mpa"]).astype(float)
-    nu = np.where(is_matrix, mat["nu"], dia["nu"]).astype(float)
-    bulk = BulkOperator(mesh, e, nu)
-    itf = params["interface"]
-    law = bilinear_mixed_mode(itf["k_n_per_mm3"], itf["normal_strength_mpa"], itf["shear_strength_mpa"],
-                              itf["g1c_n_per_mm"], itf["g2c_n_per_mm"], itf["bk_eta"])
-    coh = CohesiveOperator(fmesh.interface, law, bulk.ndofs)
+    bulk, coh, is_matrix = material_operators(fmesh, params)
     bottom, _ = fmesh.boundary_nodes(0.0)
     # pusher node: on the grain's boundary, left of the centre, nearest to the push height
     top = layout.specimen.height_mm
