@@ -71,7 +71,7 @@ def crosscheck(case: str = "verify-30-40-c50", resolution: str = "coarse", out_r
     """Run case and matrix with each solver, and set the results side by side."""
     layout = get_layout(case)
     out_root = Path(out_root)
-    cases = [case] if case == "matrix" else ["matrix", case]
+    cases = [case] if case == "matrix" else [case, "matrix"]  # the segment is the slow run: start it first
     items = sweep(cases, list(solvers), out_root, resolution=resolution, workers=workers, progress=progress,
                   processes=processes, run=run)
     failures = {f"{it.solver}/{it.case}": it.error for it in items if it.status == "failed"}

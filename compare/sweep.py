@@ -97,7 +97,11 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
     else:
         client = Client(scheduler)
     try:
-        futures = [client.submit(_task, *job, run=run, pure=False) for job in jobs]
+        # submit case by case (each case with every solver) so the solvers of one case run side by side
+        # and the slow runs of the last case do not start alone at the end; results come back solver by solver
+        submit_order = sorted(jobs, key=lambda j: (cases.index(j[1]), j[4], solvers.index(j[0])))
+        futures = [client.submit(_task, *job, run=run, pure=False, priority=-k)
+                   for k, job in enumerate(submit_order)]
         results = []
         bar = None
         if progress:
