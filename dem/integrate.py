@@ -61,6 +61,16 @@ def _damped(fc, vc, alpha):
     return fc
 
 
+@njit(cache=True, inline="always")
+def _damped_kick(fc, vc, alpha, half_dt, inv_mass):
+    """One damped half kick of one degree of freedom: (new velocity, damping power).
+
+    The damping power |F_d - F| |v| is taken at the mid-kick velocity v + dv/2."""
+    fd = _damped(fc, vc, alpha)
+    dv = half_dt * fd * inv_mass
+    return vc + dv, abs(fd - fc) * abs(vc + 0.5 * dv)
+
+
 @njit(cache=True)
 def kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt):
     """Half kick of free particles; returns the work done by damping (J per m)."""
@@ -70,14 +80,10 @@ def kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt):
             continue
         e = 0.0
         for k in range(2):
-            fd = _damped(f[p, k], v[p, k], alpha)
-            dv = half_dt * fd * inv_m[p]
-            e += abs(fd - f[p, k]) * abs(v[p, k] + 0.5 * dv)     # damping power at the mid-kick velocity
-            v[p, k] += dv
-        md = _damped(tq[p], w[p], alpha)
-        dw = half_dt * md * inv_i[p]
-        e += abs(md - tq[p]) * abs(w[p] + 0.5 * dw)
-        w[p] += dw
+            v[p, k], de = _damped_kick(f[p, k], v[p, k], alpha, half_dt, inv_m[p])
+            e += de
+        w[p], de = _damped_kick(tq[p], w[p], alpha, half_dt, inv_i[p])
+        e += de
         damp += e * half_dt
     return damp
 
@@ -207,27 +213,19 @@ def kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, two
             fk = f[p, k]
             vk = v[p, k]
             if two_kicks:
-                fd = _damped(fk, vk, alpha)
-                dv = half_dt * fd * inv_m[p]
-                e += abs(fd - fk) * abs(vk + 0.5 * dv)
-                vk += dv
-            fd = _damped(fk, vk, alpha)
-            dv = half_dt * fd * inv_m[p]
-            e += abs(fd - fk) * abs(vk + 0.5 * dv)
-            vk += dv
+                vk, de = _damped_kick(fk, vk, alpha, half_dt, inv_m[p])
+                e += de
+            vk, de = _damped_kick(fk, vk, alpha, half_dt, inv_m[p])
+            e += de
             v[p, k] = vk
             x[p, k] += dt * vk
         mk = tq[p]
         wk = w[p]
         if two_kicks:
-            md = _damped(mk, wk, alpha)
-            dw = half_dt * md * inv_i[p]
-            e += abs(md - mk) * abs(wk + 0.5 * dw)
-            wk += dw
-        md = _damped(mk, wk, alpha)
-        dw = half_dt * md * inv_i[p]
-        e += abs(md - mk) * abs(wk + 0.5 * dw)
-        wk += dw
+            wk, de = _damped_kick(mk, wk, alpha, half_dt, inv_i[p])
+            e += de
+        wk, de = _damped_kick(mk, wk, alpha, half_dt, inv_i[p])
+        e += de
         w[p] = wk
         th[p] += dt * wk
         damp += e * half_dt

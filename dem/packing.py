@@ -103,22 +103,15 @@ def _relax(x, r, width, height, cell, max_iter, tol):
                                 x[j, 1] += s * dy
                         j = nxt[j]
             # the box: a disc must lie inside
-            lo = r[i] - x[i, 0]
-            if lo > 0.0:
-                disp[i, 0] += lo
-                worst = max(worst, lo)
-            hi = x[i, 0] + r[i] - width
-            if hi > 0.0:
-                disp[i, 0] -= hi
-                worst = max(worst, hi)
-            lo = r[i] - x[i, 1]
-            if lo > 0.0:
-                disp[i, 1] += lo
-                worst = max(worst, lo)
-            hi = x[i, 1] + r[i] - height
-            if hi > 0.0:
-                disp[i, 1] -= hi
-                worst = max(worst, hi)
+            for k in range(2):
+                lo = r[i] - x[i, k]
+                if lo > 0.0:
+                    disp[i, k] += lo
+                    worst = max(worst, lo)
+                hi = x[i, k] + r[i] - (width if k == 0 else height)
+                if hi > 0.0:
+                    disp[i, k] -= hi
+                    worst = max(worst, hi)
         if worst < tol:
             break
         for i in range(n):
