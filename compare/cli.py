@@ -185,7 +185,13 @@ def cmd_calibrate(args) -> int:
     from .runner import solver_api
 
     api = solver_api(args.solver)
-    report = api.calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet)
+    extra = {}
+    if args.solver == "dem":
+        extra = {"start_from": args.start_from, "cache": not args.no_cache}
+    elif args.start_from is not None or args.no_cache:
+        raise ValueError(f"--start-from / --no-cache: DEM calibration options; solver = {args.solver!r} "
+                         f"does not take them (allowed with 'dem')")
+    report = api.calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
     if args.json:
         print(json.dumps(report, indent=1, default=str))
     else:
@@ -300,7 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
     p_cal.add_argument("solver", choices=SOLVERS)
     p_cal.add_argument("--out", metavar="FILE", required=True, help="parameter file to write")
     p_cal.add_argument("--resolution", choices=RESOLUTIONS, action="append", default=None,
-                       help="levels to calibrate (repeatable; default coarse)")
+                       help="levels to calibrate (repeatable; default coarse); a DEM file's other levels are kept")
+    p_cal.add_argument("--start-from", metavar="LEVEL", choices=RESOLUTIONS, default=None,
+                       help="dem: start from this level of --out instead of Table 4 (e.g. coarse for default)")
+    p_cal.add_argument("--no-cache", action="store_true",
+                       help="dem: do not keep finished runs (by default a rerun resumes from them)")
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
     p_cal.set_defaults(func=cmd_calibrate)

@@ -11,6 +11,8 @@ its value and what is allowed. An unstable run raises
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from pathlib import Path
 
@@ -58,18 +60,56 @@ def _check_inputs(layout, test, resolution, seed, params, grain_model):
     return layout, doc["levels"][resolution], source
 
 
+#: files whose source decides a run's numbers (the run cache's key includes their hash)
+_RESULT_SOURCES = ("bonds.py", "contacts.py", "engine.py", "integrate.py", "model.py", "packing.py", "params.py",
+                   "api.py", "virtual/bend.py", "virtual/common.py", "virtual/compression.py",
+                   "virtual/grit_shear.py")
+
+
+def _code_hash() -> str:
+    h = hashlib.sha256()
+    root = Path(__file__).parent
+    for name in _RESULT_SOURCES:
+        h.update(name.encode())
+        h.update((root / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def run_cache_key(layout: Layout, test, resolution, seed, level: dict, grain_model, protocol) -> str:
+    """Key of one run in a run cache: the layout's content hash, the test, level, seed, parameter block,
+    grain model, protocol (its dataclass repr) and the hash of the DEM sources that decide the numbers,
+    so an edit of the engine never serves a stale record."""
+    text = json.dumps({"layout": layout.content_hash(), "test": test, "resolution": resolution, "seed": seed,
+                       "params": P.params_hash(level), "grain_model": grain_model, "protocol": repr(protocol),
+                       "code": _code_hash()}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
 def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=None, progress=True, vtk=True,
-        *, grain_model="clump", protocol=None) -> ResultRecord:
+        *, grain_model="clump", protocol=None, cache_dir=None) -> ResultRecord:
     """Run one virtual test and return the shared :class:`cases.ResultRecord`.
 
     layout: a Layout or a case name / spec; params: None (dem/params/default.json), a path or a dict;
-    out_dir: where result.json and the VTK series go (VTK only if ``vtk``)."""
+    out_dir: where result.json and the VTK series go (VTK only if ``vtk``);
+    cache_dir: a run cache (used by the calibration so that a rerun resumes): a record found under
+    :func:`run_cache_key` is returned as it was written, a new one is written there atomically."""
+    layout, level, source = _check_inputs(layout, test, resolution, seed, params, grain_model)
+    if cache_dir is not None:
+        path = Path(cache_dir) / f"{test}-{run_cache_key(layout, test, resolution, seed, level, grain_model, protocol)}.json"
+        if path.exists():
+            rec = ResultRecord.load(path)
+            if out_dir is not None:
+                rec.save(Path(out_dir) / "result.json")
+            return rec
+        rec = run(layout, test, resolution, seed, params, out_dir, progress, vtk, grain_model=grain_model,
+                  protocol=protocol)
+        rec.save(path)
+        return rec
     from .virtual.bend import run_bend
     from .virtual.common import make_simulation
     from .virtual.compression import CompressionProtocol, run_compression
     from .virtual.grit_shear import run_grit_shear
 
-    layout, level, source = _check_inputs(layout, test, resolution, seed, params, grain_model)
     t0 = time.perf_counter()
     frame = None
     if out_dir is not None and vtk:
@@ -124,10 +164,14 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     return rec
 
 
-def calibrate(out_path, resolutions=("coarse",), progress=True) -> dict:
-    """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``."""
+def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True) -> dict:
+    """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``.
+
+    Levels of an existing file at out_path that are not recalibrated are kept; ``start_from`` names one
+    of them to start from instead of Table 4; ``cache`` keeps every finished run so a rerun resumes."""
     from .calibrate import calibrate as _calibrate
-    return _calibrate(out_path, resolutions=resolutions, progress=progress)
+    return _calibrate(out_path, resolutions=resolutions, progress=progress, start_from=start_from,
+                      cache_dir="default" if cache else None)
 
 
 def params_hash(params=None, resolution="coarse") -> str:

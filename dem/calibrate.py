@@ -72,10 +72,22 @@ def _doc(levels: dict, provenance: dict) -> dict:
     return {"format": P.FORMAT, "version": P.VERSION, "provenance": provenance, "levels": levels}
 
 
+#: the run cache of the calibration in progress (set by :func:`calibrate`; None: no cache)
+_CACHE: dict = {"dir": None}
+
+
+def default_cache_dir() -> Path:
+    """Where the calibration keeps each finished run (``$DTRS_CACHE/calibration/dem``), so that an
+    interrupted calibration resumes: every run is written atomically, keyed by its inputs and the hash
+    of the DEM sources (dem.api.run_cache_key)."""
+    from .packing import cache_dir
+    return cache_dir().parent / "calibration" / "dem"
+
+
 def _run(layout, test, level_name, level, seed, progress, protocol=None):
     from .api import run
     return run(layout, test=test, resolution=level_name, seed=seed, params=_doc({level_name: level}, {}),
-               progress=progress, vtk=False, protocol=protocol)
+               progress=progress, vtk=False, protocol=protocol, cache_dir=_CACHE["dir"])
 
 
 def _elastic_bend(level_name, level, seed, progress):
@@ -187,10 +199,18 @@ def start_level(structure: str) -> dict:
 
 
 def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter: int = 5, progress: bool = True,
-                    log=print, structure: str = "pb_only") -> tuple[dict, dict]:
-    """Calibrate one level; returns (family blocks, history)."""
-    level = start_level(structure)
-    hist: dict = {"targets": TARGETS, "structure": structure, "steps": []}
+                    log=print, structure: str = "pb_only", start: dict | None = None,
+                    start_label: str = "Table 4") -> tuple[dict, dict]:
+    """Calibrate one level; returns (family blocks, history).
+
+    start: the family blocks to start from (default Table 4 in ``structure``), e.g. a coarser level's
+    calibrated values: the same steps run from there (fewer iterations); the history says where it
+    started. With a start, the boundary strength keeps the start's boundary / matrix ratio when the
+    matrix strength moves (step 2), instead of restarting at the matrix strength."""
+    level = copy.deepcopy(start) if start is not None else start_level(structure)
+    b_over_m = (level["boundary"]["pb_tensile_pa"] / level["matrix"]["pb_tensile_pa"]) if start is not None else 1.0
+    hist: dict = {"targets": TARGETS, "structure": structure, "start": start_label,
+                  "start_values": copy.deepcopy(level), "steps": []}
     # 1. moduli (matrix; the boundary takes the matrix moduli), to the lab's bending modulus read on
     #    the loading-pin travel (Euler-Bernoulli), as the lab and the FEM read it
     readings = [_moduli_readings(level_name, level, seed, progress, compression=False)]
@@ -239,9 +259,9 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter, log,
                                  f"[{level_name}] TRS")
     _set_strength(level["matrix"], s_best)
-    # the boundary starts at the matrix strengths
+    # the boundary starts at the matrix strengths (from Table 4), or keeps the start's ratio to them
     for k in STRENGTH_KEYS:
-        level["boundary"][k] = level["matrix"][k]
+        level["boundary"][k] = level["matrix"][k] * b_over_m
     # 3. UCS, reported, not fitted
     rec = _run(matrix, "compression", level_name, level, seed, progress)
     hist["steps"].append({"step": "ucs", "ucs_mpa": rec.ucs_mpa, "e_gpa": rec.e_gpa, "nu": rec.nu})
@@ -295,7 +315,7 @@ def grit_mean(case: str, level_name: str, level: dict, seeds=GRIT_SEEDS) -> dict
     per_seed = {}
     for sd in seeds:
         per_seed[str(sd)] = orientation_mean(case, params=_doc({level_name: level}, {}), resolution=level_name,
-                                             seed=sd)
+                                             seed=sd, cache_dir=_CACHE["dir"])
         if per_seed[str(sd)]["mean_n"] is None:
             break
     means = [v["mean_n"] for v in per_seed.values()]
@@ -307,18 +327,62 @@ def grit_mean(case: str, level_name: str, level: dict, seeds=GRIT_SEEDS) -> dict
             "per_seed": per_seed}
 
 
+def _existing(out_path) -> dict | None:
+    """The DEM parameter file already at out_path (validated), or None if there is none."""
+    path = Path(out_path)
+    if not path.exists():
+        return None
+    doc = json.loads(path.read_text())
+    P.validate(doc)
+    if doc.get("provenance", {}).get("written_by") != "dem.calibrate.calibrate":
+        raise ValueError(f"out = {str(path)!r}: exists and was not written by dem.calibrate.calibrate; "
+                         f"allowed a new path or a file this calibration wrote (its other levels are kept)")
+    return doc
+
+
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
-              structure: str = "pb_only") -> dict:
-    """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path."""
+              structure: str = "pb_only", start_from: str | None = None, cache_dir="default") -> dict:
+    """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
+
+    If out_path already holds a file this calibration wrote, its levels not in ``resolutions`` are kept
+    (values and history), so the levels can be calibrated one at a time. start_from: a level of that
+    file to start from instead of Table 4 (e.g. "coarse" when calibrating "default"). cache_dir: the
+    run cache that makes a rerun resume ("default": :func:`default_cache_dir`; None: no cache)."""
     for lvl in resolutions:
         if lvl not in P.LEVELS:
             raise ValueError(f"resolutions: {lvl!r} unknown; allowed {list(P.LEVELS)}")
-    levels, history = {}, {}
-    for lvl in resolutions:
-        levels[lvl], history[lvl] = calibrate_level(lvl, seed=seed, progress=progress, log=log, structure=structure)
+    if structure not in STRUCTURES:
+        raise ValueError(f"structure = {structure!r}: allowed {list(STRUCTURES)}")
+    old = _existing(out_path)
+    start = None
+    if start_from is not None:
+        if old is None or start_from not in old["levels"]:
+            have = sorted(old["levels"]) if old else []
+            raise ValueError(f"start_from = {start_from!r}: not a level of {str(out_path)!r} (it has {have})")
+        start = old["levels"][start_from]
+    levels, history, dates = {}, {}, {}
+    if old is not None:
+        for lvl, block in old["levels"].items():
+            if lvl not in resolutions:
+                levels[lvl] = block
+                history[lvl] = old["provenance"].get("history", {}).get(lvl)
+                dates[lvl] = old["provenance"].get("level_dates_utc", {}).get(lvl, old["provenance"].get("date_utc"))
+                log(f"[{lvl}] kept from {out_path}")
+    run_cache = None if cache_dir is None else Path(default_cache_dir() if cache_dir == "default" else cache_dir)
+    _CACHE["dir"] = run_cache
+    try:
+        for lvl in resolutions:
+            levels[lvl], history[lvl] = calibrate_level(
+                lvl, seed=seed, progress=progress, log=log, structure=structure, start=start,
+                start_label=f"level {start_from!r} of {out_path}" if start is not None else "Table 4")
+            dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
+    finally:
+        _CACHE["dir"] = None
+    levels = {lvl: levels[lvl] for lvl in P.LEVELS if lvl in levels}
     from .api import _versions
     provenance = {
         "written_by": "dem.calibrate.calibrate", "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+        "level_dates_utc": dates, "run_cache": None if run_cache is None else str(run_cache),
         "seed": seed, "structure": structure, "versions": _versions(), "targets": TARGETS, "history": history,
         "uncalibrated": {"diamond": "Table 4 starting values; grains are rigid clumps in the default grain model"},
         "verification_targets": VERIFY, "grit_seeds": list(GRIT_SEEDS),

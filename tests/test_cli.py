@@ -102,6 +102,11 @@ def test_run_and_calibrate_reject_bad_choices(capsys, argv):
     assert "invalid choice" in capsys.readouterr().err
 
 
+def test_calibrate_fem_refuses_the_dem_only_options(capsys, tmp_path):
+    code, _, err = run(capsys, "calibrate", "fem", "--out", str(tmp_path / "p.json"), "--start-from", "coarse")
+    assert code == 2 and "--start-from" in err and "'fem'" in err
+
+
 def test_run_bad_case_exits_2(capsys, tmp_path):
     code, _, err = run(capsys, "run", "conc-33", "--solver", "dem", "--out", str(tmp_path))
     assert code == 2 and "conc-33" in err

@@ -208,7 +208,7 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
 
 
 def orientation_mean(case: str, params=None, resolution: str = "coarse", seed: int = 0, angles_deg=None,
-                     protocol: GritShearProtocol | None = None, progress: bool = False) -> dict:
+                     protocol: GritShearProtocol | None = None, progress: bool = False, cache_dir=None) -> dict:
     """Critical force of ``case`` (e.g. ``grit-h230``) at each orientation of
     ``cases.catalogue.grit_orientation_set`` and their mean (the quantity the
     calibration fits and verifies). A run with no critical force (no debonding
@@ -223,7 +223,7 @@ def orientation_mean(case: str, params=None, resolution: str = "coarse", seed: i
     rows = []
     for lay in grit_orientation_set(case, angles_deg):
         rec = run(lay, test="grit_shear", resolution=resolution, seed=seed, params=params, progress=progress,
-                  vtk=False, protocol=protocol)
+                  vtk=False, protocol=protocol, cache_dir=cache_dir)
         rows.append({"angle_deg": lay.grains[0].angle_deg, "critical_force_n": rec.critical_force_n,
                      "critical_by": rec.extra["critical_by"], "peak_force_n": rec.peak_force_n,
                      "n_boundary_bonds": rec.extra["n_boundary_bonds"],

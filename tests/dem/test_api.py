@@ -86,3 +86,35 @@ def test_shipped_grit_numbers_are_reproduced_by_the_shipped_code():
     got = [r["critical_force_n"] for r in now["per_angle"]]
     assert [r["angle_deg"] for r in now["per_angle"]] == [r["angle_deg"] for r in rec["per_angle"]]
     assert got == pytest.approx(want, rel=0.03), (got, want)
+
+
+def test_run_cache_returns_the_written_record_and_keys_on_the_inputs(start_params, tmp_path):
+    """The calibration's run cache (a rerun resumes): a hit is the record as written; another seed or
+    protocol is another key, so a cached record is never served for other inputs."""
+    from dem.api import run_cache_key
+    proto = CompressionProtocol(side_mm=3.0, max_strain=0.01)
+    a = run("matrix", test="compression", params=start_params, progress=False, vtk=False, protocol=proto,
+            cache_dir=tmp_path)
+    files = list(tmp_path.glob("compression-*.json"))
+    assert len(files) == 1
+    b = run("matrix", test="compression", params=start_params, progress=False, vtk=False, protocol=proto,
+            cache_dir=tmp_path)
+    assert b.to_dict() == a.to_dict()
+    from cases import get_layout
+    level = start_params["levels"]["coarse"]
+    lay = get_layout("matrix")
+    k = run_cache_key(lay, "compression", "coarse", 0, level, "clump", proto)
+    assert files[0].name == f"compression-{k}.json"
+    assert run_cache_key(lay, "compression", "coarse", 1, level, "clump", proto) != k
+    assert run_cache_key(lay, "compression", "coarse", 0, level, "clump",
+                         CompressionProtocol(side_mm=3.0, max_strain=0.02)) != k
+
+
+def test_calibrate_start_from_needs_a_level_of_the_file(tmp_path):
+    from dem.calibrate import calibrate
+    with pytest.raises(ValueError, match=r"start_from = 'coarse': not a level of .* \(it has \[\]\)"):
+        calibrate(tmp_path / "new.json", resolutions=("default",), start_from="coarse", log=lambda *a: None)
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(P.starting_params()))
+    with pytest.raises(ValueError, match=r"was not written by dem.calibrate.calibrate"):
+        calibrate(other, resolutions=("default",), log=lambda *a: None)
