@@ -187,9 +187,10 @@ def cmd_calibrate(args) -> int:
     api = solver_api(args.solver)
     extra = {}
     if args.solver == "dem":
-        extra = {"start_from": args.start_from, "cache": not args.no_cache}
-    elif args.start_from is not None or args.no_cache:
-        raise ValueError(f"--start-from / --no-cache: DEM calibration options; solver = {args.solver!r} "
+        extra = {"start_from": args.start_from, "cache": not args.no_cache,
+                 "only": "diamond" if args.diamond_only else None}
+    elif args.start_from is not None or args.no_cache or args.diamond_only:
+        raise ValueError(f"--start-from / --no-cache / --diamond-only: DEM calibration options; solver = {args.solver!r} "
                          f"does not take them (allowed with 'dem')")
     report = api.calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
     if args.json:
@@ -309,6 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="levels to calibrate (repeatable; default coarse); a DEM file's other levels are kept")
     p_cal.add_argument("--start-from", metavar="LEVEL", choices=RESOLUTIONS, default=None,
                        help="dem: start from this level of --out instead of Table 4 (e.g. coarse for default)")
+    p_cal.add_argument("--diamond-only", action="store_true",
+                       help="dem: run only the diamond family's step (Table 2) on the levels --out holds")
     p_cal.add_argument("--no-cache", action="store_true",
                        help="dem: do not keep finished runs (by default a rerun resumes from them)")
     p_cal.add_argument("--quiet", action="store_true")

@@ -164,14 +164,15 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     return rec
 
 
-def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True) -> dict:
+def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None) -> dict:
     """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``.
 
     Levels of an existing file at out_path that are not recalibrated are kept; ``start_from`` names one
-    of them to start from instead of Table 4; ``cache`` keeps every finished run so a rerun resumes."""
+    of them to start from instead of Table 4; ``cache`` keeps every finished run so a rerun resumes;
+    ``only="diamond"`` runs just the diamond family's step (Table 2) on levels the file holds."""
     from .calibrate import calibrate as _calibrate
     return _calibrate(out_path, resolutions=resolutions, progress=progress, start_from=start_from,
-                      cache_dir="default" if cache else None)
+                      cache_dir="default" if cache else None, only=only)
 
 
 def params_hash(params=None, resolution="coarse") -> str:

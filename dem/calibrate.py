@@ -43,8 +43,9 @@ travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/dem.md).
 5. **Verification**, no refit: the same mean at H = 280 um, and the Table 5
    segment (``verify-30-40-c50``, lab TRS 786 MPa, the paper's PFC2D 743).
 
-Diamond grains are rigid clumps in the default grain model; the ``diamond``
-family keeps Table 4's values and is marked uncalibrated in the provenance.
+6. **Diamond** (:func:`calibrate_diamond`): kn/ks to nu, moduli to E, strengths to UCS of Table 2,
+   by compressing a block of diamond-bonded discs. Diamond grains are rigid clumps in the default
+   grain model, so only ``grain_model="cluster"`` uses these bonds.
 """
 
 from __future__ import annotations
@@ -60,6 +61,10 @@ from cases import atomic_write_text, get_layout
 from . import params as P
 
 TARGETS = {"e_gpa": 13.8, "trs_mpa": 1120.0, "ucs_mpa": 1681.0, "grit_h230_n": 70.5, "grit_h280_n": 67.3}
+#: the diamond family (Table 2, lab): E, nu, UCS; fitted by compression of a diamond block (calibrate_diamond)
+DIAMOND_TARGETS = {"e_gpa": 940.0, "nu": 0.095, "ucs_mpa": 4853.0}
+#: side of the diamond block compressed for the diamond family (mm); the discs are the level's own
+DIAMOND_BOX_MM = 3.0
 VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment_trs_paper_pfc2d_mpa": 743.0,
           "grit_h280_paper_pfc2d_n": 68.0}
 #: packings (seeds) the grit-shear mean runs over, each at the six orientations
@@ -305,7 +310,80 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
         "n_broken_bonds": seg.extra["n_broken_bonds"], "wall_s": seg.wall_s}
     log(f"[{level_name}] verification {VERIFY['segment_case']}: TRS {seg.trs_mpa} MPa (lab {VERIFY['segment_trs_mpa']}), "
         f"k_pin {seg.stiffness_n_per_mm} N/mm")
+    # 6. the diamond family (Table 2), independent of the rest (the clump model does not use its bonds)
+    hist["diamond"] = calibrate_diamond(level_name, level, seed, tol, progress=progress, log=log)
     return level, hist
+
+
+def _diamond_block_level(level: dict) -> dict:
+    """A level whose matrix family is the diamond family (bonds and density): a diamond block."""
+    out = copy.deepcopy(level)
+    out["matrix"] = copy.deepcopy(level["diamond"])
+    return out
+
+
+def _diamond_compression(level_name, level, seed, progress, elastic: bool):
+    from .virtual.compression import CompressionProtocol
+    block = _diamond_block_level(level)
+    if elastic:
+        return _run(get_layout("matrix"), "compression", level_name, P.unbreakable_level(block), seed, progress,
+                    CompressionProtocol(side_mm=DIAMOND_BOX_MM, max_strain=0.004))
+    return _run(get_layout("matrix"), "compression", level_name, block, seed, progress,
+                CompressionProtocol(side_mm=DIAMOND_BOX_MM, max_strain=0.05))
+
+
+def calibrate_diamond(level_name: str, level: dict, seed: int = 0, tol: float = 0.02, max_iter: int = 6,
+                      progress: bool = False, log=print) -> dict:
+    """Fit the diamond family to Table 2 (E 940 GPa, nu 0.095, UCS 4853 MPa) by compressing a
+    DIAMOND_BOX_MM square block of diamond-bonded discs (the level's disc sizes) between frictionless
+    platens, the matrix's compression test on the diamond family. Modifies ``level["diamond"]``.
+
+    1. nu: in a bonded disc packing nu is set by the stiffness ratio kn/ks (contact and parallel bond
+       together), not by the modulus; solved on the elastic (unbreakable) block by solve_scale.
+    2. E: the contact and parallel-bond moduli scaled together (their ratio kept) to the elastic
+       compression E (10-40 % of the peak); the response is linear in them, so one correction and a check.
+    3. UCS: all strengths scaled together to the block's peak stress, solve_scale.
+    The diamond bonds act only in ``grain_model="cluster"``; the default clump model uses the density."""
+    d = level["diamond"]
+    hist: dict = {"step": "diamond", "targets": DIAMOND_TARGETS, "box_mm": DIAMOND_BOX_MM,
+                  "start": copy.deepcopy(d), "nu": [], "e": [], "ucs": []}
+
+    def nu_of(ratio):
+        d["contact_kn_ks"] = d["pb_kn_ks"] = ratio
+        rec = _diamond_compression(level_name, level, seed, progress, elastic=True)
+        hist["nu"].append({"kn_ks": ratio, "nu": rec.nu, "e_gpa": rec.e_gpa})
+        return rec.nu
+
+    r_best, nu, _ = solve_scale(nu_of, d["pb_kn_ks"], DIAMOND_TARGETS["nu"], tol, max_iter, log,
+                                f"[{level_name}] diamond nu (kn/ks)")
+    d["contact_kn_ks"] = d["pb_kn_ks"] = r_best
+    e_now = next(h["e_gpa"] for h in hist["nu"] if h["kn_ks"] == r_best)
+    for _ in range(3):
+        hist["e"].append({"contact_modulus_pa": d["contact_modulus_pa"], "pb_modulus_pa": d["pb_modulus_pa"],
+                          "e_gpa": e_now})
+        if abs(e_now / DIAMOND_TARGETS["e_gpa"] - 1) <= 0.5 * tol:
+            break
+        f = DIAMOND_TARGETS["e_gpa"] / e_now
+        d["contact_modulus_pa"] *= f
+        d["pb_modulus_pa"] *= f
+        e_now = _diamond_compression(level_name, level, seed, progress, elastic=True).e_gpa
+    log(f"[{level_name}] diamond E {e_now:.4g} GPa (target {DIAMOND_TARGETS['e_gpa']}), nu {nu:.3g} at kn/ks {r_best:.3g}")
+    ucs_recs = {}
+
+    def ucs_of(s):
+        _set_strength(d, s)
+        rec = _diamond_compression(level_name, level, seed, progress, elastic=False)
+        hist["ucs"].append({"pb_tensile_pa": s, "ucs_mpa": rec.ucs_mpa, "e_gpa": rec.e_gpa, "nu": rec.nu})
+        ucs_recs[s] = rec
+        return rec.ucs_mpa
+
+    s_best, ucs, _ = solve_scale(ucs_of, d["pb_tensile_pa"], DIAMOND_TARGETS["ucs_mpa"], tol, max_iter, log,
+                                 f"[{level_name}] diamond UCS")
+    _set_strength(d, s_best)
+    hist["result"] = {"e_gpa": e_now, "nu": nu, "ucs_mpa": ucs, "e_secant_strength_run_gpa": ucs_recs[s_best].e_gpa,
+                      "values": copy.deepcopy(d)}
+    log(f"[{level_name}] diamond UCS {ucs} MPa (target {DIAMOND_TARGETS['ucs_mpa']})")
+    return hist
 
 
 def grit_mean(case: str, level_name: str, level: dict, seeds=GRIT_SEEDS) -> dict:
@@ -341,19 +419,30 @@ def _existing(out_path) -> dict | None:
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
-              structure: str = "pb_only", start_from: str | None = None, cache_dir="default") -> dict:
+              structure: str = "pb_only", start_from: str | None = None, cache_dir="default",
+              only: str | None = None) -> dict:
     """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
 
     If out_path already holds a file this calibration wrote, its levels not in ``resolutions`` are kept
     (values and history), so the levels can be calibrated one at a time. start_from: a level of that
     file to start from instead of Table 4 (e.g. "coarse" when calibrating "default"). cache_dir: the
-    run cache that makes a rerun resume ("default": :func:`default_cache_dir`; None: no cache)."""
+    run cache that makes a rerun resume ("default": :func:`default_cache_dir`; None: no cache).
+    only="diamond": run just the diamond step (Table 2) on levels the file already holds, keeping
+    everything else of them."""
     for lvl in resolutions:
         if lvl not in P.LEVELS:
             raise ValueError(f"resolutions: {lvl!r} unknown; allowed {list(P.LEVELS)}")
     if structure not in STRUCTURES:
         raise ValueError(f"structure = {structure!r}: allowed {list(STRUCTURES)}")
+    if only not in (None, "diamond"):
+        raise ValueError(f"only = {only!r}: allowed None (every step) or 'diamond'")
     old = _existing(out_path)
+    if only == "diamond":
+        missing = [lvl for lvl in resolutions if old is None or lvl not in old["levels"]]
+        if missing:
+            have = sorted(old["levels"]) if old else []
+            raise ValueError(f"only = 'diamond': levels {missing} are not in {str(out_path)!r} (it has {have}); "
+                             f"calibrate them first")
     start = None
     if start_from is not None:
         if old is None or start_from not in old["levels"]:
@@ -372,6 +461,13 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     _CACHE["dir"] = run_cache
     try:
         for lvl in resolutions:
+            if only == "diamond":
+                levels[lvl] = copy.deepcopy(old["levels"][lvl])
+                history[lvl] = copy.deepcopy(old["provenance"].get("history", {}).get(lvl) or {})
+                history[lvl]["diamond"] = calibrate_diamond(lvl, levels[lvl], seed, progress=progress, log=log)
+                dates[lvl] = old["provenance"].get("level_dates_utc", {}).get(lvl, old["provenance"].get("date_utc"))
+                history[lvl]["diamond"]["date_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat()
+                continue
             levels[lvl], history[lvl] = calibrate_level(
                 lvl, seed=seed, progress=progress, log=log, structure=structure, start=start,
                 start_label=f"level {start_from!r} of {out_path}" if start is not None else "Table 4")
@@ -384,7 +480,8 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
         "written_by": "dem.calibrate.calibrate", "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "level_dates_utc": dates, "run_cache": None if run_cache is None else str(run_cache),
         "seed": seed, "structure": structure, "versions": _versions(), "targets": TARGETS, "history": history,
-        "uncalibrated": {"diamond": "Table 4 starting values; grains are rigid clumps in the default grain model"},
+        "uncalibrated": {f"{lvl}.diamond": "Table 4 starting values; grains are rigid clumps in the default grain "
+                                           "model" for lvl in levels if "diamond" not in (history.get(lvl) or {})},
         "verification_targets": VERIFY, "grit_seeds": list(GRIT_SEEDS),
         "source": "Chen et al. 2018 Tables 1-4 (targets, starting values); Potyondy & Cundall 2004 (model)",
     }
