@@ -11,6 +11,7 @@ its value and what is allowed. An unstable run raises
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import time
@@ -66,7 +67,10 @@ _RESULT_SOURCES = ("bonds.py", "contacts.py", "engine.py", "integrate.py", "mode
                    "virtual/grit_shear.py")
 
 
+@functools.lru_cache(maxsize=1)
 def _code_hash() -> str:
+    """Hash of the result-deciding sources, read once per process (at the first run), so that a long
+    calibration keys its cache on the code it started with even if the files are edited meanwhile."""
     h = hashlib.sha256()
     root = Path(__file__).parent
     for name in _RESULT_SOURCES:

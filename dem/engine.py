@@ -237,14 +237,19 @@ class Simulation:
             raise DemInstabilityError(f"step {self.step}: a position or velocity is not finite (dt = {self.dt:.3e} s)")
         out = np.any((self.x < self.box_lo) | (self.x > self.box_hi), axis=1) & (self.active == 1)
         if out.any():
-            # A disc with no intact bond left flying off after breakage is physical (spall): it is
-            # frozen and counted. A disc still bonded outside the box means the run is unstable.
-            intact = (self.pb_ok == 1) | (self.cb_ok == 1)
-            bonded = np.zeros(self.n, bool)
-            bonded[self.bi[intact]] = True
-            bonded[self.bj[intact]] = True
-            bad = out & bonded
-            ejected = out & ~bonded
+            # Spall is physical: a disc, or a small fragment of discs still bonded to each other, flung
+            # off the specimen after breakage is frozen (the whole fragment) and counted. A disc outside
+            # the box that is bonded to a large part of the specimen (more than FRAGMENT_MAX of the
+            # discs, at least 5) or to a grain clump means the run is unstable. The fragments are the connected
+            # components of the intact-bond graph.
+            comp, size = self._bonded_components()
+            frag = out & (size[comp] <= max(5, int(self.FRAGMENT_MAX * self.n)))
+            if self.cmem is not None and len(self.cmem):
+                in_clump = np.zeros(self.n, bool)
+                in_clump[self.cmem[self.cmem >= 0]] = True
+                frag &= ~np.isin(comp, np.unique(comp[in_clump]))
+            bad = out & ~frag
+            ejected = np.isin(comp, np.unique(comp[frag])) & (self.active == 1)
             self.active[ejected] = 0
             self.v[ejected] = 0.0
             self.w[ejected] = 0.0
@@ -252,10 +257,11 @@ class Simulation:
             self.inv_i[ejected] = 0.0
             self.ejected += int(ejected.sum())
             if bad.any() or self.ejected > 0.01 * self.n:
-                p = int(np.nonzero(out)[0][0])
+                p = int(np.nonzero(bad if bad.any() else out)[0][0])
                 raise DemInstabilityError(
                     f"step {self.step}: {int(out.sum())} particle(s) left the specimen's box "
-                    f"({int(bad.sum())} still bonded, {self.ejected} free ones ejected so far), e.g. #{p} at "
+                    f"({int(bad.sum())} bonded to more than {self.FRAGMENT_MAX:.0%} of the specimen or to a grain; "
+                    f"{self.ejected} discs of spalled fragments frozen so far, at most 1 % allowed), e.g. #{p} at "
                     f"{self.x[p] * 1e3} mm (box {self.box_lo * 1e3} .. {self.box_hi * 1e3} mm)")
         ke = self.kinetic_energy()
         e_in = self.acc[1] + self.initial_energy
@@ -263,6 +269,18 @@ class Simulation:
             raise DemInstabilityError(
                 f"step {self.step}: kinetic energy {ke:.3e} J/m exceeds the work put in {e_in:.3e} J/m: "
                 f"energy is being created, the run is unstable (dt = {self.dt:.3e} s, dt_crit = {self.dt_crit:.3e} s)")
+
+    #: largest fragment (fraction of the discs) that may spall off without the run counting as unstable
+    FRAGMENT_MAX = 0.01
+
+    def _bonded_components(self):
+        """Connected components of the discs over intact bonds: (component of each disc, component sizes)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        intact = (self.pb_ok == 1) | (self.cb_ok == 1)
+        g = coo_matrix((np.ones(int(intact.sum())), (self.bi[intact], self.bj[intact])), shape=(self.n, self.n))
+        _, comp = connected_components(g, directed=False)
+        return comp, np.bincount(comp)
 
     initial_energy = 0.0
     _last_steps = 0

@@ -91,3 +91,34 @@ def test_unstable_run_raises_not_returns(start_params, monkeypatch):
     with pytest.raises(DemInstabilityError):
         for _ in range(50):
             sim.run_steps(200)
+
+
+def _break_all_bonds_of(sim, discs):
+    """Break every bond with exactly one end in ``discs``: cut that set of discs off the rest."""
+    inside = np.zeros(sim.n, bool)
+    inside[discs] = True
+    cut = inside[sim.bi] != inside[sim.bj]
+    sim.pb_ok[cut] = 0
+    sim.cb_ok[cut] = 0
+
+
+def test_a_spalled_bonded_fragment_is_frozen_not_an_instability(start_params):
+    """A pair of discs still bonded to each other, cut off and outside the box (spall), is frozen and
+    counted; the run goes on. (It used to raise: every bonded disc outside the box was a blow-up.)"""
+    sim = _sim(start_params, alpha=0.7, box=(6.0, 6.0))     # ~900 discs: 2 frozen stay under the 1 % cap
+    b = int(np.nonzero((sim.pb_ok == 1))[0][0])
+    pair = [int(sim.bi[b]), int(sim.bj[b])]
+    _break_all_bonds_of(sim, pair)
+    assert sim.pb_ok[b] == 1
+    sim.x[pair] += np.array([0.0, 20e-3])                       # 20 mm up: far outside the 6 mm box
+    sim.check()
+    assert sim.ejected == 2 and sim.active[pair].tolist() == [0, 0]
+
+
+def test_a_large_bonded_part_outside_the_box_is_an_instability(start_params):
+    sim = _sim(start_params, alpha=0.7)
+    top = np.nonzero(sim.x[:, 1] > 0.5 * sim.x[:, 1].max())[0]     # the upper half, bonded together
+    _break_all_bonds_of(sim, top)
+    sim.x[top] += np.array([0.0, 10e-3])
+    with pytest.raises(DemInstabilityError, match="bonded to more than 1% of the specimen"):
+        sim.check()
