@@ -32,9 +32,11 @@ travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/dem.md).
    kept) to hit the matrix bar's TRS, by :func:`solve_scale` (power-law
    steps, then bisection once bracketed; the file keeps the best *measured*
    iterate, never an extrapolated one).
-3. **UCS**, measured with those parameters and reported; not fitted (the
-   circular bonded-particle model is not expected to hit UCS and TRS
-   together; see docs/dem.md).
+3. **UCS**, fitted by the matrix's parallel-bond shear / tensile strength
+   ratio (the bend fails in tension, the compression in shear bands: with
+   Table 4's ratio of 1 the coarse UCS was 3107 MPa, 1.85 x the lab, at the
+   lab TRS); the TRS is then checked and refitted if it moved. The boundary
+   keeps its own ratio.
 4. **Boundary strength** scaled the same way to the grit-shear critical
    force at H = 230 um, on the MEAN over the six orientations of
    ``cases.catalogue.grit_orientation_set`` and the packings ``GRIT_SEEDS``
@@ -253,6 +255,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
         _set_strength(level["matrix"], s)
         rec = _run(matrix, "bend", level_name, level, seed, progress)
         hist["steps"].append({"step": "trs", "pb_tensile_pa": s, "trs_mpa": rec.trs_mpa,
+                              "pb_shear_over_tensile": level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"],
                               "peak_force_n": rec.peak_force_n, "stiffness_n_per_mm": rec.stiffness_n_per_mm,
                               "e_app_pin_travel_gpa": rec.extra["e_app_pin_travel_gpa"],
                               "stiffness_midspan_gauge_n_per_mm": rec.extra["stiffness_midspan_gauge_n_per_mm"],
@@ -264,13 +267,43 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter, log,
                                  f"[{level_name}] TRS")
     _set_strength(level["matrix"], s_best)
-    # the boundary starts at the matrix strengths (from Table 4), or keeps the start's ratio to them
+    # the boundary starts at the matrix tensile strength (from Table 4), or keeps the start's ratio to
+    # it; its shear / tensile ratio is its own (Table 4's 1, or the start's), not the matrix's
+    b_shear_ratio = level["boundary"]["pb_shear_pa"] / level["boundary"]["pb_tensile_pa"]
     for k in STRENGTH_KEYS:
         level["boundary"][k] = level["matrix"][k] * b_over_m
-    # 3. UCS, reported, not fitted
-    rec = _run(matrix, "compression", level_name, level, seed, progress)
-    hist["steps"].append({"step": "ucs", "ucs_mpa": rec.ucs_mpa, "e_gpa": rec.e_gpa, "nu": rec.nu})
-    log(f"[{level_name}] UCS {rec.ucs_mpa} MPa (lab {TARGETS['ucs_mpa']}), E(10-40 % of peak) {rec.e_gpa} GPa")
+    level["boundary"]["pb_shear_pa"] = level["boundary"]["pb_tensile_pa"] * b_shear_ratio
+    # 3. UCS, fitted by the matrix's parallel-bond shear / tensile strength ratio: the bend fails in
+    #    tension (the TRS did not move when the ratio went from 1 to 0.5: 1161.38 MPa both), the
+    #    compression by shear bands, so the ratio sets UCS / TRS (docs/dem.md); then the TRS is checked
+    #    with the new ratio and refitted if it moved beyond tol
+    ucs_recs = {}
+
+    def ucs_of(r):
+        level["matrix"]["pb_shear_pa"] = r * level["matrix"]["pb_tensile_pa"]
+        rec = _run(matrix, "compression", level_name, level, seed, progress)
+        hist["steps"].append({"step": "ucs", "pb_shear_over_tensile": r, "ucs_mpa": rec.ucs_mpa, "e_gpa": rec.e_gpa,
+                              "nu": rec.nu})
+        ucs_recs[r] = rec
+        return rec.ucs_mpa
+
+    r0 = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
+    r_best, ucs, _ = solve_scale(ucs_of, r0, TARGETS["ucs_mpa"], tol, max_iter, log,
+                                 f"[{level_name}] UCS (tau_pb / sigma_pb)")
+    level["matrix"]["pb_shear_pa"] = r_best * level["matrix"]["pb_tensile_pa"]
+    rec = ucs_recs[r_best]
+    if r_best != r0:
+        trs = trs_of(level["matrix"]["pb_tensile_pa"])
+        log(f"[{level_name}] TRS with tau_pb / sigma_pb = {r_best:.4g}: {trs} MPa (target {TARGETS['trs_mpa']})")
+        if trs is None or abs(trs / TARGETS["trs_mpa"] - 1) > tol:
+            s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter,
+                                         log, f"[{level_name}] TRS (refit)")
+            _set_strength(level["matrix"], s_best)
+            ucs_of(r_best)
+            rec = ucs_recs[r_best]
+        s_best = level["matrix"]["pb_tensile_pa"]
+    log(f"[{level_name}] UCS {rec.ucs_mpa} MPa (lab {TARGETS['ucs_mpa']}) at tau_pb / sigma_pb = {r_best:.4g}, "
+        f"E(10-40 % of peak) {rec.e_gpa} GPa")
     best = trs_recs[s_best]
     hist["result"] = {"e_app_pin_travel_elastic_gpa": mod["e_app_pin_travel_gpa"],
                       "e_app_pin_travel_trs_run_gpa": best.extra["e_app_pin_travel_gpa"],
@@ -280,7 +313,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
                       "e_timoshenko_gauge_gpa": mod["e_timoshenko_gauge_gpa"],
                       "e_compression_elastic_gpa": mod["e_compression_elastic_gpa"],
                       "nu_elastic": mod["nu_compression"], "trs_mpa": trs, "ucs_mpa": rec.ucs_mpa,
-                      "e_compression_secant_gpa": rec.e_gpa}
+                      "matrix_pb_shear_over_tensile": r_best, "e_compression_secant_gpa": rec.e_gpa}
     # 4. boundary strength from grit shear at H = 230 um: mean over orientations and packings
     def grit_of(s):
         _set_strength(level["boundary"], s)
@@ -424,7 +457,8 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
 
     If out_path already holds a file this calibration wrote, its levels not in ``resolutions`` are kept
-    (values and history), so the levels can be calibrated one at a time. start_from: a level of that
+    (values and history, read when the file is written), so the levels can be calibrated one at a time,
+    also at the same time in two processes. start_from: a level of that
     file to start from instead of Table 4 (e.g. "coarse" when calibrating "default"). cache_dir: the
     run cache that makes a rerun resume ("default": :func:`default_cache_dir`; None: no cache).
     only="diamond": run just the diamond step (Table 2) on levels the file already holds, keeping
@@ -450,13 +484,6 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             raise ValueError(f"start_from = {start_from!r}: not a level of {str(out_path)!r} (it has {have})")
         start = old["levels"][start_from]
     levels, history, dates = {}, {}, {}
-    if old is not None:
-        for lvl, block in old["levels"].items():
-            if lvl not in resolutions:
-                levels[lvl] = block
-                history[lvl] = old["provenance"].get("history", {}).get(lvl)
-                dates[lvl] = old["provenance"].get("level_dates_utc", {}).get(lvl, old["provenance"].get("date_utc"))
-                log(f"[{lvl}] kept from {out_path}")
     run_cache = None if cache_dir is None else Path(default_cache_dir() if cache_dir == "default" else cache_dir)
     _CACHE["dir"] = run_cache
     try:
@@ -474,6 +501,16 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
     finally:
         _CACHE["dir"] = None
+    # the other levels are taken from the file as it is NOW (another calibration of another level may
+    # have written it meanwhile), not as it was at the start
+    now = _existing(out_path)
+    if now is not None:
+        for lvl, block in now["levels"].items():
+            if lvl not in resolutions:
+                levels[lvl] = block
+                history[lvl] = now["provenance"].get("history", {}).get(lvl)
+                dates[lvl] = now["provenance"].get("level_dates_utc", {}).get(lvl, now["provenance"].get("date_utc"))
+                log(f"[{lvl}] kept from {out_path}")
     levels = {lvl: levels[lvl] for lvl in P.LEVELS if lvl in levels}
     from .api import _versions
     provenance = {

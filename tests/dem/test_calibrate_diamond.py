@@ -25,3 +25,25 @@ def test_diamond_block_calibration_reaches_table2_from_table4():
     assert level["matrix"] == start["matrix"] and level["boundary"] == start["boundary"]
     # the first measured iterate is Table 4's value: the fit had something to do
     assert abs(hist["nu"][0]["nu"] / DIAMOND_TARGETS["nu"] - 1) > 0.1
+
+
+def test_diamond_only_step_keeps_the_other_levels_and_marks_what_is_uncalibrated(tmp_path):
+    """calibrate(only="diamond") on one level of a file this calibration wrote: that level's diamond
+    block is fitted, everything else (the other level, the other families) is kept as it was."""
+    import json
+
+    from dem.calibrate import calibrate
+    doc = P.starting_params(levels=("coarse", "default"))
+    doc["provenance"] = {"written_by": "dem.calibrate.calibrate", "history": {"coarse": {"note": "kept"}}}
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(doc))
+    calibrate(path, resolutions=("coarse",), only="diamond", cache_dir=None, log=lambda *a: None)
+    new = json.loads(path.read_text())
+    assert new["levels"]["default"] == doc["levels"]["default"]
+    assert new["levels"]["coarse"]["matrix"] == doc["levels"]["coarse"]["matrix"]
+    assert new["levels"]["coarse"]["diamond"] != doc["levels"]["coarse"]["diamond"]
+    hist = new["provenance"]["history"]["coarse"]
+    assert hist["note"] == "kept" and hist["diamond"]["result"]["nu"] == pytest.approx(0.095, rel=0.02)
+    assert list(new["provenance"]["uncalibrated"]) == ["default.diamond"]
+    with pytest.raises(ValueError, match=r"levels \['fine'\] are not in"):
+        calibrate(path, resolutions=("fine",), only="diamond", cache_dir=None, log=lambda *a: None)
