@@ -20,10 +20,26 @@ Backends (``solver=``), measured in ``bench/fem_bench.py`` (docs/fem.md, Speed):
 A CHOLMOD factorisation that finds the matrix not positive definite (a grain
 that has lost all its interface stiffness, the bar lifted off a pin) falls
 back to SuperLU for that factorisation (``Solver.fallbacks`` counts them).
+
+Threads: Debian's CHOLMOD (SuiteSparse 5) opens its supernodal OpenMP
+regions with a compiled-in ``num_threads(4)``, which OMP_NUM_THREADS does not
+override, and it calls the system OpenBLAS (pthreads, as many threads as
+cores unless OPENBLAS_NUM_THREADS says otherwise). On the shared 2-core
+machine those threads spent more time spinning and in futex calls than the
+factorisation itself (3.8 M futex calls for 99 factorisations under strace;
+0.13 s per conc-50 coarse factorisation instead of 0.04-0.05 s with one
+thread): see docs/fem.md, Speed. :func:`solver_threads` caps both, for the
+calling thread and only while CHOLMOD runs (``CHOLMOD_THREADS``, default 1,
+or the environment variable ``DTRS_FEM_SOLVER_THREADS``). CHOLMOD's OpenMP
+regions only copy A into the factor, so their thread count does not change a
+result; the BLAS's does, at round-off (1e-11 relative on a peak force).
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import os
 import warnings
 
 import numpy as np
@@ -33,6 +49,88 @@ import scipy.sparse.linalg as spla
 from .errors import FEMInputError
 
 SOLVERS = ("auto", "cholmod", "pardiso", "superlu")
+
+# threads of CHOLMOD's OpenMP regions and of the BLAS it calls, while it runs (None or 0: leave the
+# runtimes' own settings alone); the environment variable DTRS_FEM_SOLVER_THREADS overrides it
+CHOLMOD_THREADS: int | None = int(os.environ.get("DTRS_FEM_SOLVER_THREADS", "1") or 0)
+_RUNTIMES = None
+
+
+# (get, set) thread-count functions of the OpenBLAS builds a process may hold: the system one that
+# CHOLMOD calls, and numpy's and scipy's bundled copies (prefixed names)
+_BLAS_NAMES = (("openblas_get_num_threads", "openblas_set_num_threads"),
+               ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+               ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"))
+
+
+def _runtimes(refresh: bool = False):
+    """(libgomp or None, [(get, set) of each loaded OpenBLAS]), cached; ``refresh`` rescans the
+    libraries loaded in this process (after an import that may have loaded one)."""
+    global _RUNTIMES
+    if _RUNTIMES is None or refresh:
+        gomp = None
+        try:
+            gomp = ctypes.CDLL("libgomp.so.1")
+            gomp.omp_get_dynamic.restype = gomp.omp_get_max_threads.restype = ctypes.c_int
+        except (OSError, AttributeError):
+            gomp = None
+        blas, seen = [], set()
+        try:
+            with open("/proc/self/maps") as fh:
+                paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln and ".so" in ln})
+        except OSError:
+            paths = []
+        for path in paths:
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for get_name, set_name in _BLAS_NAMES:
+                get, put = getattr(lib, get_name, None), getattr(lib, set_name, None)
+                if get is None or put is None:
+                    continue
+                key = ctypes.cast(put, ctypes.c_void_p).value
+                if key not in seen:
+                    seen.add(key)
+                    get.restype = ctypes.c_int
+                    blas.append((get, put))
+                break
+        _RUNTIMES = (gomp, blas)
+    return _RUNTIMES
+
+
+@contextlib.contextmanager
+def solver_threads(n: int | None = None):
+    """Run with at most ``n`` threads (default :data:`CHOLMOD_THREADS`) in CHOLMOD's own OpenMP
+    regions and in every OpenBLAS loaded (CHOLMOD's, numpy's, scipy's); the settings are restored
+    on exit. :meth:`fem.solve.Model.solve_step` runs inside it: an OpenBLAS worker left spinning
+    after a threaded vector operation takes the core the next factorisation needs.
+
+    CHOLMOD's regions carry an explicit ``num_threads`` clause, which overrides
+    ``omp_set_num_threads`` but not dynamic adjustment, whose bound never exceeds nthreads-var: so
+    both are set (OpenMP 4.5, 2.5.1). Only the calling thread's OpenMP settings change."""
+    n = CHOLMOD_THREADS if n is None else n
+    if not n:
+        yield
+        return
+    gomp, blas = _runtimes()
+    saved_omp = (gomp.omp_get_dynamic(), gomp.omp_get_max_threads()) if gomp is not None else None
+    saved_blas = [get() for get, _ in blas]
+    if gomp is not None:
+        gomp.omp_set_dynamic(1)
+        gomp.omp_set_num_threads(int(n))
+    for (_, put), m in zip(blas, saved_blas):
+        if m != n:
+            put(int(n))
+    try:
+        yield
+    finally:
+        if gomp is not None:
+            gomp.omp_set_num_threads(saved_omp[1])
+            gomp.omp_set_dynamic(saved_omp[0])
+        for (_, put), m in zip(blas, saved_blas):
+            if m != n:
+                put(m)
 
 
 def available() -> dict[str, bool]:
@@ -116,6 +214,8 @@ class Solver:
 
     def __init__(self, solver: str = "auto"):
         self.name = resolve(solver)
+        if self.name == "cholmod":
+            _runtimes(refresh=True)  # sksparse (CHOLMOD's OpenBLAS and libgomp) is loaded now
         self.requested = solver
         self._analysis = None
         self._pattern_key = None
@@ -140,18 +240,23 @@ class Solver:
 
         key = (a.shape, a.nnz, id(a.indices) if False else hash(a.indices[:: max(1, a.nnz // 997)].tobytes()))
         if self._analysis is None or key != self._pattern_key:
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), solver_threads():
                 warnings.simplefilter("ignore")
                 self._analysis = analyze(a, mode="supernodal")
             self._pattern_key = key
         try:
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), solver_threads():
                 warnings.simplefilter("ignore")
                 fac = self._analysis.cholesky(a)
         except CholmodNotPositiveDefiniteError:
             self.fallbacks += 1
             return superlu(a)
-        return fac
+
+        def solve(rhs, fac=fac):
+            with solver_threads():
+                return fac(rhs)
+
+        return solve
 
 
 def superlu(a: sp.csc_matrix):

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .linsolve import FreePattern, Solver, superlu
+from .linsolve import FreePattern, Solver, solver_threads, superlu
 from .models import rankine_equivalent_strain, rankine_strain_gradient
 
 
@@ -302,8 +302,12 @@ class Model:
         per sweep), so the stale matrix must only ever precondition, never replace, the tangent.
 
         Returns (converged, u, info, StepStats); the caller decides what a failure means. Does not
-        commit: call :meth:`commit`.
+        commit: call :meth:`commit`. Runs with the solver's thread cap (:func:`fem.linsolve.solver_threads`).
         """
+        with solver_threads():
+            return self._solve_step(control, max_iter, u0)
+
+    def _solve_step(self, control, max_iter=None, u0=None):
         max_iter = max_iter or self.max_iter
         u = self.u.copy() if u0 is None else u0.copy()
         u[self.dirichlet_dofs] = self.dirichlet_values(control)

@@ -59,6 +59,29 @@ def test_cholmod_falls_back_to_superlu_on_an_indefinite_matrix():
     assert s.fallbacks == 1
 
 
+def test_solver_threads_caps_and_restores():
+    """Inside ``solver_threads`` the OpenMP runtime (dynamic, 1 thread: the bound CHOLMOD's
+    ``num_threads(4)`` regions obey) and every loaded OpenBLAS run one thread; outside, the settings
+    are what they were; a factorisation under the cap solves the system as before."""
+    if not linsolve.available()["cholmod"]:
+        pytest.skip("cholmod not installed")
+    s = linsolve.Solver("cholmod")
+    gomp, blas = linsolve._runtimes()
+    if gomp is None and not blas:
+        pytest.skip("no libgomp / OpenBLAS loaded")
+    before = ((gomp.omp_get_dynamic(), gomp.omp_get_max_threads()) if gomp else None, [g() for g, _ in blas])
+    with linsolve.solver_threads(1):
+        if gomp is not None:
+            assert gomp.omp_get_dynamic() == 1 and gomp.omp_get_max_threads() == 1
+        assert all(g() == 1 for g, _ in blas)
+    after = ((gomp.omp_get_dynamic(), gomp.omp_get_max_threads()) if gomp else None, [g() for g, _ in blas])
+    assert after == before
+    a = spd(200)
+    b = np.arange(200, dtype=float)
+    np.testing.assert_allclose(a @ s.factorize(a)(b), b, rtol=1e-10, atol=1e-10)
+    assert [g() for g, _ in blas] == before[1]
+
+
 def test_free_pattern_matrix_is_the_free_block():
     k = spd(12).tocsr()
     free = np.array([0, 2, 3, 5, 7, 8, 11])
