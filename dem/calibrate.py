@@ -73,6 +73,8 @@ VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment
 GRIT_SEEDS = (0, 1, 2)
 E_TOL = 0.005
 MAX_E_STEPS = 4
+#: rounds of the alternating UCS (tau_pb / sigma_pb) and TRS (strength scale) fits
+UCS_TRS_ROUNDS = 3
 
 
 def _doc(levels: dict, provenance: dict) -> dict:
@@ -287,21 +289,35 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
         ucs_recs[r] = rec
         return rec.ucs_mpa
 
-    r0 = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
-    r_best, ucs, _ = solve_scale(ucs_of, r0, TARGETS["ucs_mpa"], tol, max_iter, log,
-                                 f"[{level_name}] UCS (tau_pb / sigma_pb)")
-    level["matrix"]["pb_shear_pa"] = r_best * level["matrix"]["pb_tensile_pa"]
-    rec = ucs_recs[r_best]
-    if r_best != r0:
+    def ok(v, target):
+        return v is not None and abs(v / target - 1) <= tol
+
+    # the two fits are coupled (at low ratios shear bonds break in the bend too, and the UCS scales with
+    # the strengths), so they alternate: ratio to UCS, TRS checked / refitted, UCS checked; at most
+    # UCS_TRS_ROUNDS rounds; the file keeps the last measured pair, whatever it is, and the history all
+    r_best = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
+    rec = None
+    for rnd in range(UCS_TRS_ROUNDS):
+        r0 = r_best
+        r_best, ucs, _ = solve_scale(ucs_of, r0, TARGETS["ucs_mpa"], tol, max_iter, log,
+                                     f"[{level_name}] UCS (tau_pb / sigma_pb), round {rnd}")
+        level["matrix"]["pb_shear_pa"] = r_best * level["matrix"]["pb_tensile_pa"]
+        rec = ucs_recs[r_best]
+        if r_best == r0 and rnd > 0:
+            break                      # the ratio did not move: the TRS measured last round still holds
         trs = trs_of(level["matrix"]["pb_tensile_pa"])
         log(f"[{level_name}] TRS with tau_pb / sigma_pb = {r_best:.4g}: {trs} MPa (target {TARGETS['trs_mpa']})")
-        if trs is None or abs(trs / TARGETS["trs_mpa"] - 1) > tol:
-            s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter,
-                                         log, f"[{level_name}] TRS (refit)")
-            _set_strength(level["matrix"], s_best)
-            ucs_of(r_best)
+        if ok(trs, TARGETS["trs_mpa"]):
+            break
+        s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter,
+                                     log, f"[{level_name}] TRS (refit), round {rnd}")
+        _set_strength(level["matrix"], s_best)
+        if ok(ucs_of(r_best), TARGETS["ucs_mpa"]):
             rec = ucs_recs[r_best]
-        s_best = level["matrix"]["pb_tensile_pa"]
+            break
+        rec = ucs_recs[r_best]
+    s_best = level["matrix"]["pb_tensile_pa"]
+    trs = trs_recs[s_best].trs_mpa
     log(f"[{level_name}] UCS {rec.ucs_mpa} MPa (lab {TARGETS['ucs_mpa']}) at tau_pb / sigma_pb = {r_best:.4g}, "
         f"E(10-40 % of peak) {rec.e_gpa} GPa")
     best = trs_recs[s_best]
