@@ -8,7 +8,9 @@ an early load step, factorised and solved by each backend that imports here --
 scipy SuperLU (fem's options and scipy's defaults), CHOLMOD (scikit-sparse;
 numeric factorisation with the symbolic analysis reused, as fem does, and
 from scratch), PARDISO (pypardiso) and smoothed-aggregation AMG + CG (pyamg)
--- with the solution's difference from SuperLU's. Part 2: whole bend runs of
+-- with the solution's difference from SuperLU's. CHOLMOD is timed as fem runs it, under
+:func:`fem.linsolve.solver_threads` (one thread in its OpenMP regions and in the
+OpenBLAS it calls), and once without that cap. Part 2: whole bend runs of
 the case per resolution and solver backend (``--runs level/solver,...``): wall time, steps, factorisations, assembly and solve
 time per step, peak force and stiffness (so a backend's effect on the
 results is seen beside its speed). Timings on a shared 2-core machine are
@@ -61,13 +63,24 @@ def solver_table(kff, rhs):
 
         from sksparse.cholmod import analyze, cholesky
 
+        from fem.linsolve import CHOLMOD_THREADS, Solver, solver_threads
+
+        Solver("cholmod")  # finds the OpenMP and OpenBLAS runtimes sksparse loaded
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            t_full, _ = best_of(lambda: cholesky(kff))
-            an = analyze(kff, mode="supernodal")
-            t, fac = best_of(lambda: an.cholesky(kff))
-        x = fac(rhs)
-        rows["cholmod"] = {"factor_s": t, "factor_with_analysis_s": t_full, "solve_s": best_of(lambda: fac(rhs))[0],
+            with solver_threads():
+                t_full, _ = best_of(lambda: cholesky(kff))
+                an = analyze(kff, mode="supernodal")
+                t, fac = best_of(lambda: an.cholesky(kff))
+                x = fac(rhs)
+                t_sol = best_of(lambda: fac(rhs))[0]
+            # the same without the cap: CHOLMOD's compiled-in num_threads(4) OpenMP regions and the
+            # OpenBLAS's own thread count (docs/fem.md, Speed)
+            t_free, fac_free = best_of(lambda: an.cholesky(kff))
+            t_sol_free = best_of(lambda: fac_free(rhs))[0]
+        rows["cholmod"] = {"factor_s": t, "factor_with_analysis_s": t_full, "solve_s": t_sol,
+                           "threads": CHOLMOD_THREADS, "factor_s_uncapped_threads": t_free,
+                           "solve_s_uncapped_threads": t_sol_free, "factor_nnz": int(fac.L().nnz),
                            "rel_diff": float(np.linalg.norm(x - ref) / np.linalg.norm(ref))}
     else:
         rows["cholmod"] = "not installed (apt libsuitesparse-dev; pip install scikit-sparse)"
@@ -106,12 +119,14 @@ def bend_run(layout, params, res_name, solver):
     opts = {}
     if solver.endswith("+noreuse"):
         solver, opts = solver[: -len("+noreuse")], {"reuse_factorization": False}
+    load0 = os.getloadavg()
     t = time.perf_counter()
     res = run_bend(layout, params, res_name, solver=solver, model_options=opts)
     wall = time.perf_counter() - t
     n = len(res.steps)
     b = layout.specimen.thickness_mm
     return {"solver": res.model.linear.name, "reuse_factorization": res.model.reuse_factorization, "wall_s": wall,
+            "load_average_before": load0,
             "step_solves": res.solves, "factorizations_all": res.factorizations, "steps": n, "termination": res.termination,
             "iterations": int(sum(s["iterations"] for s in res.steps)),
             "factorizations": int(sum(s["factorizations"] for s in res.steps)),
@@ -136,13 +151,15 @@ def main(argv=None):
 
     from cases import get_layout
     from fem.bend import build_bend_model
-    from fem.linsolve import available
+    from fem.linsolve import CHOLMOD_THREADS, available
 
     params = _trial_params()
     layout = get_layout(a.case)
     report = {"case": a.case, "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                                           "load_average_start": os.getloadavg(),
-                                          "omp_num_threads": os.environ.get("OMP_NUM_THREADS")},
+                                          "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+                                          "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+                                          "fem_solver_threads": CHOLMOD_THREADS},
               "backends_installed": available(), "resolutions": {}}
     for res_name in a.resolutions.split(","):
         t0 = time.perf_counter()
