@@ -61,19 +61,22 @@ def _check_inputs(layout, test, resolution, seed, params, grain_model):
     return layout, doc["levels"][resolution], source
 
 
-#: files whose source decides a run's numbers (the run cache's key includes their hash)
-_RESULT_SOURCES = ("bonds.py", "contacts.py", "engine.py", "integrate.py", "model.py", "packing.py", "params.py",
-                   "api.py", "virtual/bend.py", "virtual/common.py", "virtual/compression.py",
-                   "virtual/grit_shear.py")
+#: files whose source decides a run's numbers (the run cache's key includes their hash): those every
+#: test uses, and each test's own driver (an edit of one driver keeps the other tests' records)
+_COMMON_SOURCES = ("bonds.py", "contacts.py", "engine.py", "integrate.py", "model.py", "packing.py", "params.py",
+                   "api.py", "virtual/common.py")
+_TEST_SOURCES = {"bend": "virtual/bend.py", "compression": "virtual/compression.py",
+                 "grit_shear": "virtual/grit_shear.py"}
 
 
-@functools.lru_cache(maxsize=1)
-def _code_hash() -> str:
-    """Hash of the result-deciding sources, read once per process (at the first run), so that a long
-    calibration keys its cache on the code it started with even if the files are edited meanwhile."""
+@functools.lru_cache(maxsize=None)
+def _code_hash(test: str) -> str:
+    """Hash of the sources that decide a ``test`` run's numbers, read once per process (at the first
+    run), so that a long calibration keys its cache on the code it started with even if the files are
+    edited meanwhile."""
     h = hashlib.sha256()
     root = Path(__file__).parent
-    for name in _RESULT_SOURCES:
+    for name in _COMMON_SOURCES + (_TEST_SOURCES[test],):
         h.update(name.encode())
         h.update((root / name).read_bytes())
     return h.hexdigest()[:16]
@@ -85,7 +88,7 @@ def run_cache_key(layout: Layout, test, resolution, seed, level: dict, grain_mod
     so an edit of the engine never serves a stale record."""
     text = json.dumps({"layout": layout.content_hash(), "test": test, "resolution": resolution, "seed": seed,
                        "params": P.params_hash(level), "grain_model": grain_model, "protocol": repr(protocol),
-                       "code": _code_hash()}, sort_keys=True)
+                       "code": _code_hash(test)}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 

@@ -32,11 +32,11 @@ travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/dem.md).
    kept) to hit the matrix bar's TRS, by :func:`solve_scale` (power-law
    steps, then bisection once bracketed; the file keeps the best *measured*
    iterate, never an extrapolated one).
-3. **UCS**, fitted by the matrix's parallel-bond shear / tensile strength
-   ratio (the bend fails in tension, the compression in shear bands: with
-   Table 4's ratio of 1 the coarse UCS was 3107 MPa, 1.85 x the lab, at the
-   lab TRS); the TRS is then checked and refitted if it moved. The boundary
-   keeps its own ratio.
+3. **UCS / TRS**, fitted by the matrix's parallel-bond shear / tensile
+   strength ratio (the bend fails in tension, the compression in shear
+   bands: with Table 4's ratio of 1 the coarse UCS was 3107 MPa, 1.85 x the
+   lab, at the lab TRS); then the strengths are refitted to the TRS at that
+   ratio and the UCS measured there. The boundary keeps its own ratio.
 4. **Boundary strength** scaled the same way to the grit-shear critical
    force at H = 230 um, on the MEAN over the six orientations of
    ``cases.catalogue.grit_orientation_set`` and the packings ``GRIT_SEEDS``
@@ -73,8 +73,6 @@ VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment
 GRIT_SEEDS = (0, 1, 2)
 E_TOL = 0.005
 MAX_E_STEPS = 4
-#: rounds of the alternating UCS (tau_pb / sigma_pb) and TRS (strength scale) fits
-UCS_TRS_ROUNDS = 3
 
 
 def _doc(levels: dict, provenance: dict) -> dict:
@@ -152,11 +150,21 @@ def _set_strength(block: dict, pb_tensile_pa: float) -> None:
         block[k] *= f
 
 
+def _log_slope(a: dict, others: list) -> float:
+    """d log(value) / d log(s) between iterate a and the first of others (1 if there is none), clipped
+    to 0.2-2 so that one noisy pair cannot send the next step far off."""
+    if not others or others[0]["s"] == a["s"]:
+        return 1.0
+    b = others[0]
+    slope = math.log(a["value"] / b["value"]) / math.log(a["s"] / b["s"])
+    return min(max(slope, 0.2), 2.0)
+
+
 def solve_scale(measure, s0: float, target: float, tol: float, max_iter: int, log=print, label=""):
     """Find s with measure(s) ~ target for an increasing response (None = no failure: too strong).
 
-    Steps: proportional (power law with the last measured log-slope, clipped to 0.2-2) while the
-    target is not bracketed; geometric bisection once it is. Returns (best s, history) where best
+    Steps: proportional (power law with the log-slope of the two measured iterates nearest the target
+    on its side, clipped to 0.2-2) while the target is not bracketed; geometric bisection once it is. Returns (best s, history) where best
     is the measured iterate closest to the target in log: the file only ever holds measured values."""
     hist = []
     s = s0
@@ -174,15 +182,14 @@ def solve_scale(measure, s0: float, target: float, tol: float, max_iter: int, lo
             s = math.sqrt(lo * hi)
         elif below:
             meas = sorted(below, key=lambda h: h["s"])
-            slope = 1.0
-            if len(meas) >= 2 and meas[-1]["s"] != meas[-2]["s"]:
-                slope = math.log(meas[-1]["value"] / meas[-2]["value"]) / math.log(meas[-1]["s"] / meas[-2]["s"])
-                slope = min(max(slope, 0.2), 2.0)
-            s = meas[-1]["s"] * (target / meas[-1]["value"]) ** (1.0 / slope)
+            s = meas[-1]["s"] * (target / meas[-1]["value"]) ** (1.0 / _log_slope(meas[-1], meas[-2:-1]))
         else:
             low = min(h["s"] for h in above)
-            known = [h for h in above if h["value"] is not None and h["s"] == low]
-            s = low * (target / known[0]["value"] if known else 0.5)
+            known = sorted((h for h in above if h["value"] is not None), key=lambda h: h["s"])
+            if known and known[0]["s"] == low:
+                s = low * (target / known[0]["value"]) ** (1.0 / _log_slope(known[0], known[1:2]))
+            else:
+                s = 0.5 * low      # the smallest s did not fail at all: halve it
     measured = [h for h in hist if h["value"] is not None]
     if not measured:
         raise RuntimeError(f"{label}: no iterate failed within the test's limits; history {hist}")
@@ -275,49 +282,46 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     for k in STRENGTH_KEYS:
         level["boundary"][k] = level["matrix"][k] * b_over_m
     level["boundary"]["pb_shear_pa"] = level["boundary"]["pb_tensile_pa"] * b_shear_ratio
-    # 3. UCS, fitted by the matrix's parallel-bond shear / tensile strength ratio: the bend fails in
-    #    tension (the TRS did not move when the ratio went from 1 to 0.5: 1161.38 MPa both), the
-    #    compression by shear bands, so the ratio sets UCS / TRS (docs/dem.md); then the TRS is checked
-    #    with the new ratio and refitted if it moved beyond tol
+    # 3. UCS / TRS, fitted by the matrix's parallel-bond shear / tensile strength ratio r: the bend
+    #    fails in tension (its TRS did not move when r went from 1 to 0.5: 1161.38 MPa both), the
+    #    compression in shear bands, so r sets UCS / TRS; below r ~ 0.3 shear bonds break in the bend
+    #    too and TRS falls with UCS (coarse: TRS 1104 -> 1027 MPa at r = 0.30), so r is fitted on the
+    #    RATIO (both measured at the same strengths; the ratio hardly depends on their scale), then the
+    #    strengths are refitted to the TRS at that r and the UCS is measured there and reported. Where
+    #    the ratio cannot reach the lab's (the coarse packing levels off near 1.6), the measured r
+    #    closest to it is kept (solve_scale keeps measured iterates only).
     ucs_recs = {}
+    ratio_target = TARGETS["ucs_mpa"] / TARGETS["trs_mpa"]
 
     def ucs_of(r):
         level["matrix"]["pb_shear_pa"] = r * level["matrix"]["pb_tensile_pa"]
         rec = _run(matrix, "compression", level_name, level, seed, progress)
-        hist["steps"].append({"step": "ucs", "pb_shear_over_tensile": r, "ucs_mpa": rec.ucs_mpa, "e_gpa": rec.e_gpa,
-                              "nu": rec.nu})
+        hist["steps"].append({"step": "ucs", "pb_shear_over_tensile": r,
+                              "pb_tensile_pa": level["matrix"]["pb_tensile_pa"], "ucs_mpa": rec.ucs_mpa,
+                              "e_gpa": rec.e_gpa, "nu": rec.nu})
         ucs_recs[r] = rec
         return rec.ucs_mpa
 
-    def ok(v, target):
-        return v is not None and abs(v / target - 1) <= tol
+    def ratio_of(r):
+        u = ucs_of(r)
+        t = trs_of(level["matrix"]["pb_tensile_pa"])
+        hist["steps"].append({"step": "ucs_over_trs", "pb_shear_over_tensile": r, "ucs_mpa": u, "trs_mpa": t,
+                              "ratio": None if (u is None or t is None) else u / t})
+        return None if (u is None or t is None) else u / t
 
-    # the two fits are coupled (at low ratios shear bonds break in the bend too, and the UCS scales with
-    # the strengths), so they alternate: ratio to UCS, TRS checked / refitted, UCS checked; at most
-    # UCS_TRS_ROUNDS rounds; the file keeps the last measured pair, whatever it is, and the history all
-    r_best = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
-    rec = None
-    for rnd in range(UCS_TRS_ROUNDS):
-        r0 = r_best
-        r_best, ucs, _ = solve_scale(ucs_of, r0, TARGETS["ucs_mpa"], tol, max_iter, log,
-                                     f"[{level_name}] UCS (tau_pb / sigma_pb), round {rnd}")
-        level["matrix"]["pb_shear_pa"] = r_best * level["matrix"]["pb_tensile_pa"]
-        rec = ucs_recs[r_best]
-        if r_best == r0 and rnd > 0:
-            break                      # the ratio did not move: the TRS measured last round still holds
-        trs = trs_of(level["matrix"]["pb_tensile_pa"])
-        log(f"[{level_name}] TRS with tau_pb / sigma_pb = {r_best:.4g}: {trs} MPa (target {TARGETS['trs_mpa']})")
-        if ok(trs, TARGETS["trs_mpa"]):
-            break
+    r0 = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
+    r_best, ratio, _ = solve_scale(ratio_of, r0, ratio_target, tol, max_iter, log,
+                                   f"[{level_name}] UCS / TRS (tau_pb / sigma_pb)")
+    level["matrix"]["pb_shear_pa"] = r_best * level["matrix"]["pb_tensile_pa"]
+    trs = trs_of(level["matrix"]["pb_tensile_pa"])
+    if trs is None or abs(trs / TARGETS["trs_mpa"] - 1) > tol:
         s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter,
-                                     log, f"[{level_name}] TRS (refit), round {rnd}")
+                                     log, f"[{level_name}] TRS (refit at tau_pb / sigma_pb = {r_best:.4g})")
         _set_strength(level["matrix"], s_best)
-        if ok(ucs_of(r_best), TARGETS["ucs_mpa"]):
-            rec = ucs_recs[r_best]
-            break
-        rec = ucs_recs[r_best]
     s_best = level["matrix"]["pb_tensile_pa"]
     trs = trs_recs[s_best].trs_mpa
+    ucs_of(r_best)
+    rec = ucs_recs[r_best]
     log(f"[{level_name}] UCS {rec.ucs_mpa} MPa (lab {TARGETS['ucs_mpa']}) at tau_pb / sigma_pb = {r_best:.4g}, "
         f"E(10-40 % of peak) {rec.e_gpa} GPa")
     best = trs_recs[s_best]

@@ -33,6 +33,12 @@ class CompressionProtocol:
 def run_compression(sim, protocol: CompressionProtocol | None = None, progress: bool = True, frame=None) -> dict:
     p = protocol or CompressionProtocol()
     width, height = sim.model.width, sim.model.height
+    # the platens are frictionless: once a shear band has formed, a wedge may slide out sideways by
+    # about the platen travel while the stress stays above drop_fraction x peak (seen at tau_pb / sigma_pb
+    # 0.21: a block bonded to most of the box 2.85 mm out of a 6 mm box). That is not a blow-up, so
+    # the escape box of the instability check gets one more box width on each side.
+    sim.box_lo[0] -= width
+    sim.box_hi[0] += width
     sim.add_plane_wall("bottom", (0.0, 0.0), (0.0, 1.0))
     k_top = sim.add_plane_wall("top", (0.0, height), (0.0, -1.0))
     rm = sim.model.mean_radius
