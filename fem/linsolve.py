@@ -52,7 +52,19 @@ SOLVERS = ("auto", "cholmod", "pardiso", "superlu")
 
 # threads of CHOLMOD's OpenMP regions and of the BLAS it calls, while it runs (None or 0: leave the
 # runtimes' own settings alone); the environment variable DTRS_FEM_SOLVER_THREADS overrides it
-CHOLMOD_THREADS: int | None = int(os.environ.get("DTRS_FEM_SOLVER_THREADS", "1") or 0)
+def _threads_from_env(default: int = 1) -> int:
+    v = os.environ.get("DTRS_FEM_SOLVER_THREADS", "").strip()
+    if not v:
+        return default
+    try:
+        n = int(v)
+    except ValueError:
+        warnings.warn(f"DTRS_FEM_SOLVER_THREADS = {v!r}: not an integer; using {default}")
+        return default
+    return max(n, 0)
+
+
+CHOLMOD_THREADS: int | None = _threads_from_env()
 _RUNTIMES = None
 
 
