@@ -115,8 +115,8 @@ def _runtimes(refresh: bool = False):
 def solver_threads(n: int | None = None):
     """Run with at most ``n`` threads (default :data:`CHOLMOD_THREADS`) in CHOLMOD's own OpenMP
     regions and in every OpenBLAS loaded (CHOLMOD's, numpy's, scipy's); the settings are restored
-    on exit. :meth:`fem.solve.Model.solve_step` runs inside it: an OpenBLAS worker left spinning
-    after a threaded vector operation takes the core the next factorisation needs.
+    on exit. :meth:`fem.solve.Model.solve_step` runs inside it (capping numpy's and scipy's OpenBLAS
+    as well as CHOLMOD's took conc-50 coarse from 42 s to 20 s beside a DEM job; docs/fem.md).
 
     CHOLMOD's regions carry an explicit ``num_threads`` clause, which overrides
     ``omp_set_num_threads`` but not dynamic adjustment, whose bound never exceeds nthreads-var: so

@@ -278,7 +278,10 @@ class Model:
             rp, (rows, cols, vals), forces = self.contact.evaluate(u, control, coo=True)
             r = r + rp
             if tangent and vals.size:
-                data += self.pattern.data(self.pattern.position(rows, cols), vals)
+                # each active node's 2 x 2 block once: added in place, as the bincount would sum it
+                pos = self.pattern.position(rows, cols)
+                ok = pos >= 0
+                np.add.at(data, pos[ok], vals[ok])
             info["pin_forces"] = forces
         k = None
         if tangent:
