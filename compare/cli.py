@@ -188,9 +188,10 @@ def cmd_calibrate(args) -> int:
     extra = {}
     if args.solver == "dem":
         extra = {"start_from": args.start_from, "cache": not args.no_cache,
-                 "only": "diamond" if args.diamond_only else None}
-    elif args.start_from is not None or args.no_cache or args.diamond_only:
-        raise ValueError(f"--start-from / --no-cache / --diamond-only: DEM calibration options; solver = {args.solver!r} "
+                 "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs}
+    elif args.start_from is not None or args.no_cache or args.diamond_only or args.fit_ucs:
+        raise ValueError(f"--start-from / --no-cache / --diamond-only / --fit-ucs: DEM calibration options; "
+                         f"solver = {args.solver!r} "
                          f"does not take them (allowed with 'dem')")
     report = api.calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
     if args.json:
@@ -312,6 +313,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="dem: start from this level of --out instead of Table 4 (e.g. coarse for default)")
     p_cal.add_argument("--diamond-only", action="store_true",
                        help="dem: run only the diamond family's step (Table 2) on the levels --out holds")
+    p_cal.add_argument("--fit-ucs", action="store_true",
+                       help="dem: fit the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off: UCS reported)")
     p_cal.add_argument("--no-cache", action="store_true",
                        help="dem: do not keep finished runs (by default a rerun resumes from them)")
     p_cal.add_argument("--quiet", action="store_true")

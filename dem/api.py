@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import inspect
 import json
 import time
 from pathlib import Path
@@ -64,7 +65,7 @@ def _check_inputs(layout, test, resolution, seed, params, grain_model):
 #: files whose source decides a run's numbers (the run cache's key includes their hash): those every
 #: test uses, and each test's own driver (an edit of one driver keeps the other tests' records)
 _COMMON_SOURCES = ("bonds.py", "contacts.py", "engine.py", "integrate.py", "model.py", "packing.py", "params.py",
-                   "api.py", "virtual/common.py")
+                   "virtual/common.py")
 _TEST_SOURCES = {"bend": "virtual/bend.py", "compression": "virtual/compression.py",
                  "grit_shear": "virtual/grit_shear.py"}
 
@@ -79,6 +80,9 @@ def _code_hash(test: str) -> str:
     for name in _COMMON_SOURCES + (_TEST_SOURCES[test],):
         h.update(name.encode())
         h.update((root / name).read_bytes())
+    # of this module, the functions that make the record (not the calibrate wrapper or the docs)
+    for fn in (_check_inputs, run):
+        h.update(inspect.getsource(fn).encode())
     return h.hexdigest()[:16]
 
 
@@ -171,15 +175,18 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     return rec
 
 
-def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None) -> dict:
+def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None,
+              fit_ucs=False) -> dict:
     """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``.
 
     Levels of an existing file at out_path that are not recalibrated are kept; ``start_from`` names one
     of them to start from instead of Table 4; ``cache`` keeps every finished run so a rerun resumes;
-    ``only="diamond"`` runs just the diamond family's step (Table 2) on levels the file holds."""
+    ``only="diamond"`` runs just the diamond family's step (Table 2) on levels the file holds;
+    ``fit_ucs`` fits the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off by default: at coarse
+    it costs the Table 5 segment a quarter of its strength, docs/dem.md)."""
     from .calibrate import calibrate as _calibrate
     return _calibrate(out_path, resolutions=resolutions, progress=progress, start_from=start_from,
-                      cache_dir="default" if cache else None, only=only)
+                      cache_dir="default" if cache else None, only=only, fit_ucs=fit_ucs)
 
 
 def params_hash(params=None, resolution="coarse") -> str:

@@ -216,7 +216,7 @@ def start_level(structure: str) -> dict:
 
 def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter: int = 5, progress: bool = True,
                     log=print, structure: str = "pb_only", start: dict | None = None,
-                    start_label: str = "Table 4") -> tuple[dict, dict]:
+                    start_label: str = "Table 4", fit_ucs: bool = False) -> tuple[dict, dict]:
     """Calibrate one level; returns (family blocks, history).
 
     start: the family blocks to start from (default Table 4 in ``structure``), e.g. a coarser level's
@@ -225,7 +225,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     matrix strength moves (step 2), instead of restarting at the matrix strength."""
     level = copy.deepcopy(start) if start is not None else start_level(structure)
     b_over_m = (level["boundary"]["pb_tensile_pa"] / level["matrix"]["pb_tensile_pa"]) if start is not None else 1.0
-    hist: dict = {"targets": TARGETS, "structure": structure, "start": start_label,
+    hist: dict = {"targets": TARGETS, "structure": structure, "start": start_label, "fit_ucs": fit_ucs,
                   "start_values": copy.deepcopy(level), "steps": []}
     # 1. moduli (matrix; the boundary takes the matrix moduli), to the lab's bending modulus read on
     #    the loading-pin travel (Euler-Bernoulli), as the lab and the FEM read it
@@ -309,19 +309,24 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
                               "ratio": None if (u is None or t is None) else u / t})
         return None if (u is None or t is None) else u / t
 
-    r0 = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
-    r_best, ratio, _ = solve_scale(ratio_of, r0, ratio_target, tol, max_iter, log,
-                                   f"[{level_name}] UCS / TRS (tau_pb / sigma_pb)")
-    level["matrix"]["pb_shear_pa"] = r_best * level["matrix"]["pb_tensile_pa"]
-    trs = trs_of(level["matrix"]["pb_tensile_pa"])
-    if trs is None or abs(trs / TARGETS["trs_mpa"] - 1) > tol:
-        s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter,
-                                     log, f"[{level_name}] TRS (refit at tau_pb / sigma_pb = {r_best:.4g})")
-        _set_strength(level["matrix"], s_best)
-    s_best = level["matrix"]["pb_tensile_pa"]
-    trs = trs_recs[s_best].trs_mpa
-    ucs_of(r_best)
-    rec = ucs_recs[r_best]
+    r_best = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
+    if fit_ucs:
+        r0 = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
+        r_best, ratio, _ = solve_scale(ratio_of, r0, ratio_target, tol, max_iter, log,
+                                       f"[{level_name}] UCS / TRS (tau_pb / sigma_pb)")
+        level["matrix"]["pb_shear_pa"] = r_best * level["matrix"]["pb_tensile_pa"]
+        trs = trs_of(level["matrix"]["pb_tensile_pa"])
+        if trs is None or abs(trs / TARGETS["trs_mpa"] - 1) > tol:
+            s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter,
+                                         log, f"[{level_name}] TRS (refit at tau_pb / sigma_pb = {r_best:.4g})")
+            _set_strength(level["matrix"], s_best)
+        s_best = level["matrix"]["pb_tensile_pa"]
+        trs = trs_recs[s_best].trs_mpa
+        ucs_of(r_best)
+        rec = ucs_recs[r_best]
+    else:
+        ucs_of(r_best)
+        rec = ucs_recs[r_best]
     log(f"[{level_name}] UCS {rec.ucs_mpa} MPa (lab {TARGETS['ucs_mpa']}) at tau_pb / sigma_pb = {r_best:.4g}, "
         f"E(10-40 % of peak) {rec.e_gpa} GPa")
     best = trs_recs[s_best]
@@ -473,7 +478,7 @@ def _existing(out_path) -> dict | None:
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
               structure: str = "pb_only", start_from: str | None = None, cache_dir="default",
-              only: str | None = None) -> dict:
+              only: str | None = None, fit_ucs: bool = False) -> dict:
     """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
 
     If out_path already holds a file this calibration wrote, its levels not in ``resolutions`` are kept
@@ -517,7 +522,8 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
                 continue
             levels[lvl], history[lvl] = calibrate_level(
                 lvl, seed=seed, progress=progress, log=log, structure=structure, start=start,
-                start_label=f"level {start_from!r} of {out_path}" if start is not None else "Table 4")
+                start_label=f"level {start_from!r} of {out_path}" if start is not None else "Table 4",
+                fit_ucs=fit_ucs)
             dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
     finally:
         _CACHE["dir"] = None
@@ -536,7 +542,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     provenance = {
         "written_by": "dem.calibrate.calibrate", "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "level_dates_utc": dates, "run_cache": None if run_cache is None else str(run_cache),
-        "seed": seed, "structure": structure, "versions": _versions(), "targets": TARGETS, "history": history,
+        "seed": seed, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
         "uncalibrated": {f"{lvl}.diamond": "Table 4 starting values; grains are rigid clumps in the default grain "
                                            "model" for lvl in levels if "diamond" not in (history.get(lvl) or {})},
         "verification_targets": VERIFY, "grit_seeds": list(GRIT_SEEDS),

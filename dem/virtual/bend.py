@@ -58,7 +58,7 @@ from .common import MM, broken_bond_table, crack_path_mm, debonded_grains, initi
 
 @dataclass
 class BendProtocol:
-    velocity_m_s: float = 0.5
+    velocity_m_s: float = 0.25  # halving it moves the peak 1.6 %; at 0.5 m/s 4.9 % (docs/dem.md, Loading rate)
     ramp_s: float = 5e-4
     drop_fraction: float = 0.7
     confirm_s: float = 1e-4    # the force must stay below drop_fraction x peak this long (> one ringing period)

@@ -41,7 +41,7 @@ def _synthetic(monkeypatch, ratio_floor):
 
 def test_procedure_finds_trs_ucs_and_grit_where_the_model_can_reach_them(monkeypatch):
     _synthetic(monkeypatch, ratio_floor=1.0)
-    level, hist = C.calibrate_level("coarse", log=lambda *a: None)
+    level, hist = C.calibrate_level("coarse", log=lambda *a: None, fit_ucs=True)
     res = hist["result"]
     assert res["trs_mpa"] == pytest.approx(C.TARGETS["trs_mpa"], rel=0.02)
     assert res["ucs_mpa"] == pytest.approx(C.TARGETS["ucs_mpa"], rel=0.05)
@@ -54,8 +54,17 @@ def test_procedure_finds_trs_ucs_and_grit_where_the_model_can_reach_them(monkeyp
 
 def test_an_unreachable_ucs_is_reported_missed_with_trs_still_on_target(monkeypatch):
     _synthetic(monkeypatch, ratio_floor=1.7)          # the model cannot go below UCS / TRS = 1.7
-    level, hist = C.calibrate_level("coarse", log=lambda *a: None)
+    level, hist = C.calibrate_level("coarse", log=lambda *a: None, fit_ucs=True)
     res = hist["result"]
     assert res["trs_mpa"] == pytest.approx(C.TARGETS["trs_mpa"], rel=0.02)
     assert res["ucs_mpa"] / res["trs_mpa"] == pytest.approx(1.7, rel=0.01)
     assert res["ucs_mpa"] > 1.1 * C.TARGETS["ucs_mpa"]                 # missed, and the file says so
+
+
+def test_without_fit_ucs_the_ratio_stays_and_ucs_is_reported(monkeypatch):
+    _synthetic(monkeypatch, ratio_floor=1.0)
+    level, hist = C.calibrate_level("coarse", log=lambda *a: None)
+    res = hist["result"]
+    assert res["matrix_pb_shear_over_tensile"] == 1.0            # Table 4's ratio, untouched
+    assert res["trs_mpa"] == pytest.approx(C.TARGETS["trs_mpa"], rel=0.02)
+    assert res["ucs_mpa"] == pytest.approx(2.75 * res["trs_mpa"])  # the planted UCS / TRS at r = 1
