@@ -9,14 +9,13 @@ from dem.virtual.bend import BendProtocol
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "measured with the shipped coarse parameters (calibration of 2026-12-13 23:37 UTC, protocol with the "
-    "0.5 ms ramp): peak 13379 N at 0.5 m/s, 12508 N at 0.25 m/s, a 7.0 % change against the 2 % the issue "
-    "asks (the 20:44 calibration with the 0.1 ms ramp: 13245 / 13562 N, 2.3 %; a trial calibration of this "
-    "session: 12774 / 12317 N, 3.7 %). The runs are deterministic, so this fails the same way every time "
-    "until the protocol or the parameters change; then drop this mark (strict: a pass is an error)."))
 def test_bend_peak_moves_less_than_2_percent_when_velocity_halves():
-    """Matrix bar, shipped coarse parameters, the code's bend protocol at v and v / 2."""
+    """Matrix bar, shipped coarse parameters, the code's bend protocol at v (0.25 m/s) and v / 2.
+
+    Measured with the calibration of 2026-12-14 02:06 UTC: peak 12653 N at 0.25 m/s, 12490 N at 0.125
+    m/s, 1.3 % (at the earlier 0.5 m/s the peak was chaotic: a 0.1 nm perturbation of the discs moved
+    it 3 %, and 0.5 against 0.25 m/s was 4.9-7.0 %; docs/dem.md, Loading rate). The runs are
+    deterministic; the bound is the issue's 2 %."""
     v = BendProtocol().velocity_m_s
     a = run("matrix", progress=False, vtk=False)
     b = run("matrix", progress=False, vtk=False, protocol=BendProtocol(velocity_m_s=v / 2))
