@@ -311,8 +311,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
 
     r_best = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
     if fit_ucs:
-        r0 = level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"]
-        r_best, ratio, _ = solve_scale(ratio_of, r0, ratio_target, tol, max_iter, log,
+        r_best, ratio, _ = solve_scale(ratio_of, r_best, ratio_target, tol, max_iter, log,
                                        f"[{level_name}] UCS / TRS (tau_pb / sigma_pb)")
         level["matrix"]["pb_shear_pa"] = r_best * level["matrix"]["pb_tensile_pa"]
         trs = trs_of(level["matrix"]["pb_tensile_pa"])
@@ -322,11 +321,8 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
             _set_strength(level["matrix"], s_best)
         s_best = level["matrix"]["pb_tensile_pa"]
         trs = trs_recs[s_best].trs_mpa
-        ucs_of(r_best)
-        rec = ucs_recs[r_best]
-    else:
-        ucs_of(r_best)
-        rec = ucs_recs[r_best]
+    ucs_of(r_best)
+    rec = ucs_recs[r_best]
     log(f"[{level_name}] UCS {rec.ucs_mpa} MPa (lab {TARGETS['ucs_mpa']}) at tau_pb / sigma_pb = {r_best:.4g}, "
         f"E(10-40 % of peak) {rec.e_gpa} GPa")
     best = trs_recs[s_best]
