@@ -1,0 +1,55 @@
+"""Is the DEM bend's peak chaotic? The matrix bar at one pin speed, on the same packing, with every
+disc moved by a random 0.1 nm (1e-6 of the coarse mean radius; seed 0 = unperturbed).
+
+    python bench/dem_rate_chaos.py --velocity 0.5 --seeds 0,1,2 [--params FILE]
+
+Prints a row per run and writes bench/dem_rate_chaos.json (rows keyed by velocity and seed; a rerun
+adds to the file). docs/dem.md (Loading rate) has the numbers measured with the calibration of
+2026-12-13 23:37 (git show d46f3d2:dem/params/default.json): at 0.5 m/s the peak moved 3.3 %, at
+0.25 m/s 0.2 %, which is why the bend loads at 0.25 m/s.
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cases import atomic_write_text, get_layout
+from dem import params as P
+from dem.virtual.bend import BendProtocol, run_bend
+from dem.virtual.common import make_simulation
+
+OUT = Path(__file__).with_name("dem_rate_chaos.json")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--velocity", type=float, default=BendProtocol().velocity_m_s, help="pin speed, m/s")
+    ap.add_argument("--seeds", default="0,1,2", help="perturbation seeds (0: none)")
+    ap.add_argument("--params", default=None, help="DEM parameter file (default: the shipped one)")
+    ap.add_argument("--amplitude-m", type=float, default=1e-10, help="std of the position perturbation")
+    args = ap.parse_args(argv)
+    doc, source = P.load(args.params, level="coarse")
+    level = doc["levels"]["coarse"]
+    lay = get_layout("matrix")
+    out = json.loads(OUT.read_text()) if OUT.exists() else {}
+    for k in [int(a) for a in args.seeds.split(",")]:
+        sim = make_simulation(lay, level, "coarse", 0)
+        if k > 0:
+            sim.x[:] += np.random.default_rng(k).normal(0.0, args.amplitude_m, sim.x.shape)
+        t = time.perf_counter()
+        r = run_bend(sim, lay, BendProtocol(velocity_m_s=args.velocity), progress=False)
+        first = min((b["time_s"] for b in r["broken_bonds"] if b["family"] == "matrix"), default=None)
+        row = {"velocity_m_s": args.velocity, "perturbation_seed": k, "amplitude_m": args.amplitude_m,
+               "params": source, "params_hash": P.params_hash(level), "peak_force_n": r["peak_force_n"],
+               "trs_mpa": r["trs_mpa"], "stiffness_n_per_mm": r["stiffness_n_per_mm"],
+               "first_break_time_s": first, "wall_s": time.perf_counter() - t}
+        print(json.dumps(row), flush=True)
+        out[f"{args.velocity}-{k}-{row['params_hash'][:8]}"] = row
+        atomic_write_text(OUT, json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
