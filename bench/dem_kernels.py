@@ -76,42 +76,14 @@ def bench_one(resolution: str, threads: int, steps: int, warmup: int = 3000, rep
 
 def _reference_stepper(sim):
     """A function (nsteps) -> None running the step as it was before the fast path
-    (dem.integrate.advance_reference, the old array layout), on the same Simulation."""
-    from dem.bonds import particle_csr
-    from dem.contacts import find_pairs, wall_candidates
-    from dem.integrate import advance_reference
-    bptr, bpair, bside = particle_csr(sim.n, sim.bi, sim.bj)
-    bforce = np.zeros((len(sim.bi), 2))
-    btorque = np.zeros((len(sim.bi), 2))
+    (dem.reference.run_steps_reference, the old array layout), on the same Simulation."""
+    from dem.reference import run_steps_reference
 
     def run(nsteps, chunk=200):
         before = numba.get_num_threads()
         numba.set_num_threads(sim.threads)
         try:
-            done = 0
-            sim.wsum = np.zeros_like(sim.wforce)
-            sim._last_steps = nsteps
-            while done < nsteps:
-                k = min(chunk, nsteps - done)
-                travel = float(np.max(np.abs(sim.wvel)) * k * sim.dt) if len(sim.wvel) else 0.0
-                sim.ci, sim.cj, sim.cfs, sim.cptr_i = find_pairs(sim.x, sim.r, sim.skin, sim.body, bptr, bpair, sim.bi,
-                                                                 sim.bj, sim.cptr_i, sim.cj, sim.cfs)
-                cptr, cpair, cside = particle_csr(sim.n, sim.ci, sim.cj)
-                cforce = np.zeros((len(sim.ci), 2))
-                ctorque = np.zeros((len(sim.ci), 2))
-                sim.wptr, sim.widx = wall_candidates(sim.x, sim.r, sim.wtype, sim.wgeo, sim.skin + travel)
-                sim.x_ref = sim.x.copy()
-                got = advance_reference(
-                    k, sim.dt, sim.alpha, sim.step, 0.5 * sim.skin, sim.x, sim.v, sim.th, sim.w, sim.r, sim.inv_m,
-                    sim.inv_i, sim.active, sim.pfam, sim.bi, sim.bj, sim.bfam, sim.bd0, sim.pb_ok, sim.cb_ok, sim.pb_fs,
-                    sim.pb_m, sim.c_fs, sim.table, bforce, btorque, sim.brk_step, sim.brk_mode, sim.brk_xy,
-                    sim.released, bptr, bpair, bside, sim.ci, sim.cj, sim.cfs, cforce, ctorque, cptr, cpair, cside,
-                    sim.wtype, sim.wgeo, sim.wvel, sim.wkn, sim.wptr, sim.widx, sim.wforce, sim.cx, sim.cv, sim.cth,
-                    sim.cw, sim.c_inv_m, sim.c_inv_i, sim.cptr_c, sim.cmem, sim.crel, sim.f, sim.tq, sim.x_ref, sim.acc,
-                    sim.wsum)
-                sim.step += got
-                done += got
-                sim.check()
+            run_steps_reference(sim, nsteps, chunk)
         finally:
             numba.set_num_threads(before)
         sim._rebuild(sim.skin)          # back to the fast path's contact arrays
