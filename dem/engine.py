@@ -28,9 +28,12 @@ from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pair
                        wall_strain_energy)
 from .errors import DemInstabilityError
 from .integrate import advance, critical_timestep, kinetic_energy, place_clump_members
+from .stability import spectral_timestep
 
 DEFAULT_ALPHA = 0.7       # local damping (PC2004 use 0.7)
-DEFAULT_SAFETY = 0.8      # dt = safety * dt_crit
+DEFAULT_SAFETY = 0.8      # dt = safety * dt_crit (PFC's per-particle estimate)
+SPECTRAL_SAFETY = 0.7     # dt = safety * 2 / omega_max (velocity-Verlet's limit, dem.stability)
+TIMESTEP_RULES = ("pfc", "spectral")
 SKIN_FACTOR = 0.2         # Verlet skin, fraction of the mean radius
 
 
@@ -54,7 +57,12 @@ def threads_for(n_particles: int) -> int:
 
 class Simulation:
     def __init__(self, model, table: np.ndarray, densities: tuple[float, float], alpha: float = DEFAULT_ALPHA,
-                 safety: float = DEFAULT_SAFETY, dt: float | None = None, escape: float = 0.5):
+                 safety: float | None = None, dt: float | None = None, escape: float = 0.5,
+                 timestep: str = "pfc"):
+        if timestep not in TIMESTEP_RULES:
+            raise ValueError(f"timestep = {timestep!r}: allowed {list(TIMESTEP_RULES)}")
+        if safety is None:
+            safety = DEFAULT_SAFETY if timestep == "pfc" else SPECTRAL_SAFETY
         if not (0.0 < safety <= 1.0):
             raise ValueError(f"timestep safety = {safety!r}: allowed 0 < safety <= 1")
         if not (0.0 <= alpha < 1.0):
@@ -137,14 +145,27 @@ class Simulation:
         self.cptr_i = np.zeros(n + 1, np.int64)
         self.x_ref = self.x.copy()
         # time
-        self.dt_crit = float(critical_timestep(self.r, self.m, self.mom_i, self.body, self.c_m, self.c_i,
-                                               self.bi, self.bj, self.bfam, self.table))
+        self.timestep_rule = timestep
+        self.dt_pfc = float(critical_timestep(self.r, self.m, self.mom_i, self.body, self.c_m, self.c_i,
+                                              self.bi, self.bj, self.bfam, self.table))
+        self.spectral = None
+        if timestep == "pfc":
+            self.dt_crit = self.dt_pfc
+            rule = "PFC's min sqrt(m/k_t), sqrt(I/k_r) over particles"
+        else:
+            # the Verlet list is needed for the contacts' springs: build it first (_rebuild does not read dt)
+            self._rebuild(margin=self.skin)
+            self.spectral = spectral_timestep(self.x, self.r, self.m, self.mom_i, self.body, self.cx, self.c_m,
+                                              self.c_i, self.bi, self.bj, self.bfam, self.table, self.ci, self.cj,
+                                              self.pfam, wall_kn=2.0 * self.table[0, 0])
+            self.dt_crit = float(self.spectral["dt_limit_s"])
+            rule = "velocity-Verlet's 2 / omega_max of the bonded packing, walls and contacts"
         if dt is None:
             dt = safety * self.dt_crit
         elif dt > self.dt_crit:
             raise DemInstabilityError(
                 f"timestep dt = {dt:.3e} s is above the stable one {self.dt_crit:.3e} s "
-                f"(min sqrt(m/k_t), sqrt(I/k_r) over particles); allowed dt <= dt_crit")
+                f"({rule}); allowed dt <= dt_crit")
         self.dt = float(dt)
         self.step = 0
         self.acc = np.zeros(2)      # [damping work, wall work]  J per m
@@ -169,6 +190,9 @@ class Simulation:
     def _add_wall(self, name, wtype, geo, velocity, kn):
         if kn is None:
             kn = 2.0 * self.table[0, 0]        # rigid wall on a disc: twice a disc-disc contact, N/m
+        elif self.timestep_rule == "spectral" and kn > 2.0 * self.table[0, 0]:
+            raise ValueError(f"wall {name!r}: kn = {kn:.4g} N/m is stiffer than the 2 E_c = {2.0 * self.table[0, 0]:.4g} "
+                             f"N/m the spectral timestep assumed; allowed kn <= that (or timestep='pfc')")
         self.wall_names.append(name)
         self.wtype = np.append(self.wtype, wtype).astype(np.int64)
         self.wgeo = np.vstack((self.wgeo, np.asarray(geo, float)))

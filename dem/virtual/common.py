@@ -15,9 +15,9 @@ MM = 1e-3
 
 
 def make_simulation(layout, level_params: dict, resolution: str, seed: int, grain_model: str = "clump",
-                    box_mm=None, radius_scale: float = 1.0, alpha: float | None = None):
+                    box_mm=None, radius_scale: float = 1.0, alpha: float | None = None, timestep: str = "pfc"):
     model = build_model(layout, resolution, seed, grain_model, box_mm=box_mm, radius_scale=radius_scale)
-    kw = {} if alpha is None else {"alpha": alpha}
+    kw = {"timestep": timestep} if alpha is None else {"alpha": alpha, "timestep": timestep}
     sim = Simulation(model, family_table(level_params),
                      (level_params["matrix"]["density_kg_m3"], level_params["diamond"]["density_kg_m3"]), **kw)
     return sim
