@@ -34,6 +34,7 @@ DEFAULT_ALPHA = 0.7       # local damping (PC2004 use 0.7)
 DEFAULT_SAFETY = 0.8      # dt = safety * dt_crit (PFC's per-particle estimate)
 SPECTRAL_SAFETY = 0.7     # dt = safety * 2 / omega_max (velocity-Verlet's limit, dem.stability)
 TIMESTEP_RULES = ("pfc", "spectral")
+DEFAULT_TIMESTEP = "spectral"   # docs/dem.md, Timestep: 1.3-1.4 x fewer steps than "pfc", peaks within 0.3 %
 SKIN_FACTOR = 0.2         # Verlet skin, fraction of the mean radius
 
 
@@ -58,7 +59,9 @@ def threads_for(n_particles: int) -> int:
 class Simulation:
     def __init__(self, model, table: np.ndarray, densities: tuple[float, float], alpha: float = DEFAULT_ALPHA,
                  safety: float | None = None, dt: float | None = None, escape: float = 0.5,
-                 timestep: str = "pfc"):
+                 timestep: str | None = None):
+        if timestep is None:
+            timestep = DEFAULT_TIMESTEP
         if timestep not in TIMESTEP_RULES:
             raise ValueError(f"timestep = {timestep!r}: allowed {list(TIMESTEP_RULES)}")
         if safety is None:

@@ -32,7 +32,8 @@ most max_p k_w / m_p (a bound, not an estimate).
 
 omega_max^2 is found by ARPACK (scipy.sparse.linalg.eigsh, Lanczos) on
 M^-1/2 K M^-1/2; well separated at the top of the spectrum, it converges
-in a fraction of a second at the coarse level.
+in a fraction of a second at the coarse level (0.9 s at default, 4.4 s and 0.6 GB at fine). The start
+vector is fixed and the limit rounded down to 4 significant digits, so the timestep is reproducible.
 """
 
 from __future__ import annotations
@@ -139,10 +140,17 @@ def spectral_timestep(x, r, m, mom_i, body, clump_x, c_m, c_i, bi, bj, bfam, tab
         mass[off + 2::3] = c_i
     s = 1.0 / np.sqrt(mass)
     A = sp.diags(s) @ Kr @ sp.diags(s)
-    lam = float(sla.eigsh(A, k=1, which="LA", return_eigenvectors=False, tol=1e-6)[0])
+    # a fixed start vector: ARPACK's own is random, and the timestep must be the same on every run
+    v0 = np.random.default_rng(0).standard_normal(nd)
+    lam = float(sla.eigsh(A, k=1, which="LA", return_eigenvectors=False, tol=1e-8, v0=v0)[0])
     # every translational DOF may meet a wall spring k_w: Weyl, lambda_max(A + B) <= lambda_max(A) + max diag(B)
     trans = np.concatenate((m[free], c_m)) if nc else m[free]
     shift = float(wall_kn / trans.min()) if wall_kn > 0 and len(trans) else 0.0
     omega = math.sqrt(lam + shift)
-    return {"dt_limit_s": 2.0 / omega, "omega_max_rad_s": omega, "omega_springs_rad_s": math.sqrt(lam),
+    # rounded down to 4 significant digits: the limit stays a bound, and the last bits of the eigenvalue
+    # (which may depend on the BLAS threads) cannot move the timestep
+    limit = 2.0 / omega
+    e = math.floor(math.log10(limit)) - 3
+    limit = math.floor(limit / 10.0**e) * 10.0**e
+    return {"dt_limit_s": limit, "omega_max_rad_s": omega, "omega_springs_rad_s": math.sqrt(lam),
             "wall_shift_rad2_s2": shift, "dofs": nd}

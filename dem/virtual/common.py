@@ -15,7 +15,7 @@ MM = 1e-3
 
 
 def make_simulation(layout, level_params: dict, resolution: str, seed: int, grain_model: str = "clump",
-                    box_mm=None, radius_scale: float = 1.0, alpha: float | None = None, timestep: str = "pfc"):
+                    box_mm=None, radius_scale: float = 1.0, alpha: float | None = None, timestep: str | None = None):
     model = build_model(layout, resolution, seed, grain_model, box_mm=box_mm, radius_scale=radius_scale)
     kw = {"timestep": timestep} if alpha is None else {"alpha": alpha, "timestep": timestep}
     sim = Simulation(model, family_table(level_params),

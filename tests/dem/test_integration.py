@@ -13,7 +13,8 @@ from dem.model import build_model
 def _sim(doc, alpha, box=(2.0, 2.0), dt=None, safety=0.8):
     lvl = doc["levels"]["coarse"]
     model = build_model(None, "coarse", seed=1, box_mm=box)
-    return Simulation(model, P.family_table(lvl), (8900.0, 3500.0), alpha=alpha, dt=dt, safety=safety)
+    return Simulation(model, P.family_table(lvl), (8900.0, 3500.0), alpha=alpha, dt=dt, safety=safety,
+                      timestep="pfc")
 
 
 def _energy_error(doc, safety, duration_steps_at_08=2000):
@@ -79,7 +80,7 @@ def test_timestep_above_stable_is_refused(start_params):
     sim = _sim(start_params, 0.7)
     with pytest.raises(DemInstabilityError, match="above the stable"):
         Simulation(model, P.family_table(start_params["levels"]["coarse"]), (8900.0, 3500.0),
-                   dt=1.5 * sim.dt_crit)
+                   dt=1.5 * sim.dt_crit, timestep="pfc")
 
 
 def test_unstable_run_raises_not_returns(start_params, monkeypatch):

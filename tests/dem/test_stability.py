@@ -29,7 +29,7 @@ def test_two_bonded_discs_closed_form():
         out = spectral_timestep(x, r, m, mom, -np.ones(2, np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0),
                                 bi, bj, bf, table)
         assert out["omega_max_rad_s"] ** 2 == pytest.approx(expect, rel=1e-6)
-        assert out["dt_limit_s"] == pytest.approx(2 / np.sqrt(expect), rel=1e-6)
+        assert 0.999 * 2 / np.sqrt(expect) <= out["dt_limit_s"] <= 2 / np.sqrt(expect)   # rounded down, 4 digits
 
 
 def _undamped_block(doc, dt_factor):
