@@ -223,7 +223,28 @@ class Simulation:
         self.cptr, self.ccode = pair_codes(self.n, self.ci, self.cj)
         self.cft = np.zeros((len(self.ci), 4))
         self.wptr, self.widx = wall_candidates_nb(self.x, self.r, self.wtype, self.wgeo, float(margin))
+        if self._wall_only:
+            self._apply_wall_masks()
         self.x_ref = self.x.copy()
+
+    def restrict_wall(self, k: int, particles) -> None:
+        """Let wall ``k`` touch only ``particles`` (indices), from now on: its candidate list is cut to them
+        at every rebuild. (The grit-shear tool is a half-plane that must press on the blade's discs only.)"""
+        if not 0 <= k < len(self.wtype):
+            raise ValueError(f"wall index k = {k!r}: allowed 0 .. {len(self.wtype) - 1}")
+        mask = np.zeros(self.n, bool)
+        mask[np.asarray(particles, np.int64)] = True
+        self._wall_only = {**self._wall_only, k: mask}
+        self._rebuild(margin=self.skin)
+
+    def _apply_wall_masks(self):
+        keep = np.ones(len(self.widx), bool)
+        for k, mask in self._wall_only.items():
+            seg = slice(self.wptr[k], self.wptr[k + 1])
+            keep[seg] = mask[self.widx[seg]]
+        counts = [int(keep[self.wptr[k]:self.wptr[k + 1]].sum()) for k in range(len(self.wtype))]
+        self.widx = self.widx[keep].astype(np.int64)
+        self.wptr = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
 
     def run_steps(self, nsteps: int, chunk: int = 200):
         """Advance nsteps steps (contact lists rebuilt at least every ``chunk`` steps)."""
@@ -310,6 +331,7 @@ class Simulation:
         return comp, np.bincount(comp)
 
     initial_energy = 0.0
+    _wall_only: dict = {}       # wall index -> particle mask (restrict_wall)
     _last_steps = 0
     wsum = np.zeros((0, 2))
     ejected = 0

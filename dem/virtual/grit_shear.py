@@ -60,32 +60,6 @@ from .common import MM, broken_bond_table
 GRIT_RADIUS_SCALE = 0.5
 
 
-def _restrict_wall(sim, k, touch):
-    """Let wall ``k`` touch only the particles ``touch`` (indices).
-
-    The engine rebuilds every wall's candidate list (dem.contacts.wall_candidates) before each
-    chunk of steps; this wraps that rebuild for this simulation so that the tool's list keeps only
-    the blade's discs (an infinite half-plane would otherwise push the block too). The set is fixed
-    at the start: a disc switched into the list while already overlapping the face would get its
-    whole overlap force at once and create energy (measured: DemInstabilityError)."""
-    rebuild = sim._rebuild
-    allowed = np.zeros(sim.n, bool)
-    allowed[touch] = True
-
-    def _rebuild(margin):
-        rebuild(margin)
-        ptr, idx = sim.wptr, sim.widx
-        seg = idx[ptr[k]:ptr[k + 1]]
-        keep = seg[allowed[seg]]
-        sim.widx = np.concatenate((idx[:ptr[k]], keep, idx[ptr[k + 1]:])).astype(np.int64)
-        shift = len(seg) - len(keep)
-        sim.wptr = ptr.copy()
-        sim.wptr[k + 1:] -= shift
-
-    sim._rebuild = _rebuild
-    sim._rebuild(margin=sim.skin)
-
-
 class FirstDrop:
     """The critical-force rule of the module docstring, fed one record at a time.
 
@@ -159,7 +133,10 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
                          f"the loading height LH = {p.lh_um} um above the bond level at this resolution")
     x_start = float(np.min(x0[near, 0] - sim.r[near])) - 0.2 * rm
     k = sim.add_plane_wall("tool", (x_start, y_tool), (1.0, 0.0))
-    _restrict_wall(sim, k, near)
+    # the tool is an infinite half-plane: only the blade's discs may meet it (else it would push the block
+    # too). The set is fixed at the start: a disc switched into the list while already overlapping the face
+    # would get its whole overlap force at once and create energy (measured: DemInstabilityError).
+    sim.restrict_wall(k, near)
     bnd = np.nonzero(sim.bfam == 2)[0]
     cb0 = sim.cb_ok[bnd].copy()
     travel, force = [0.0], [0.0]

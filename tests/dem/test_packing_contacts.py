@@ -64,3 +64,31 @@ def test_cell_list_finds_every_unbonded_pair():
     cfs[:] = np.arange(len(cfs))
     ci2, cj2, cfs2, _ = find_pairs(x, r, skin, -np.ones(n, np.int64), bptr, bpair, bi, bj, ptr, cj, cfs)
     assert np.array_equal(cfs2, cfs)
+
+
+def test_restrict_wall_keeps_a_wall_on_the_chosen_discs_only(start_params):
+    """A platen pressed into a block, restricted to the discs of the block's left half: after the
+    press, every disc with a wall force is in that half, and the unrestricted platen touches both halves."""
+    import numpy as np
+    from dem import params as P
+    from dem.engine import Simulation
+    from dem.model import build_model
+    lvl = start_params["levels"]["coarse"]
+    res = {}
+    for restrict in (False, True):
+        sim = Simulation(build_model(None, "coarse", seed=1, box_mm=(2.0, 1.0)), P.family_table(lvl),
+                         (8900.0, 3500.0))
+        top = float((sim.x[:, 1] + sim.r).max())
+        k = sim.add_plane_wall("platen", (0.0, top), (0.0, -1.0), velocity=(0.0, -0.5))
+        left = np.nonzero(sim.x[:, 0] < 1e-3)[0]
+        if restrict:
+            sim.restrict_wall(k, left)
+        sim.run_steps(600)
+        seg = sim.widx[sim.wptr[k]:sim.wptr[k + 1]]
+        g = sim.wgeo[k]
+        gap = (sim.x[seg, 0] - g[0]) * g[2] + (sim.x[seg, 1] - g[1]) * g[3] - sim.r[seg]
+        res[restrict] = seg[gap < 0]
+    assert len(res[False]) and np.any(sim.x[res[False], 0] >= 1e-3)
+    assert len(res[True]) and np.all(sim.x[res[True], 0] < 1e-3)
+    with pytest.raises(ValueError, match="wall index k = 5"):
+        sim.restrict_wall(5, left)
