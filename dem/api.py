@@ -65,7 +65,7 @@ def _check_inputs(layout, test, resolution, seed, params, grain_model):
 #: files whose source decides a run's numbers (the run cache's key includes their hash): those every
 #: test uses, and each test's own driver (an edit of one driver keeps the other tests' records)
 _COMMON_SOURCES = ("bonds.py", "contacts.py", "engine.py", "integrate.py", "model.py", "packing.py", "params.py",
-                   "virtual/common.py")
+                   "stability.py", "virtual/common.py")
 _TEST_SOURCES = {"bend": "virtual/bend.py", "compression": "virtual/compression.py",
                  "grit_shear": "virtual/grit_shear.py"}
 

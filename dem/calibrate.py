@@ -225,8 +225,9 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     matrix strength moves (step 2), instead of restarting at the matrix strength."""
     level = copy.deepcopy(start) if start is not None else start_level(structure)
     b_over_m = (level["boundary"]["pb_tensile_pa"] / level["matrix"]["pb_tensile_pa"]) if start is not None else 1.0
+    from .engine import DEFAULT_TIMESTEP
     hist: dict = {"targets": TARGETS, "structure": structure, "start": start_label, "fit_ucs": fit_ucs,
-                  "start_values": copy.deepcopy(level), "steps": []}
+                  "timestep_rule": DEFAULT_TIMESTEP, "start_values": copy.deepcopy(level), "steps": []}
     # 1. moduli (matrix; the boundary takes the matrix moduli), to the lab's bending modulus read on
     #    the loading-pin travel (Euler-Bernoulli), as the lab and the FEM read it
     readings = [_moduli_readings(level_name, level, seed, progress, compression=False)]
