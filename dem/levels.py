@@ -1,6 +1,7 @@
 """How the calibrated levels of a DEM parameter file compare: parameter drift and what each level reproduces.
 
     python -m dem.levels [FILE]          (default: the shipped dem/params/default.json)
+    python -m dem.levels [FILE] --grit LEVEL    the grit-shear runs of one level, per angle and packing
 
 Bonded-particle strength depends on the particle size, so each resolution level has its own
 calibrated micro-parameters (dem.calibrate). This reads what the calibration wrote (the values and
@@ -92,9 +93,33 @@ def report(doc: dict) -> str:
     return "\n".join(out)
 
 
+def grit_table(doc: dict, level: str) -> str:
+    """Markdown table of the calibration's grit-shear runs at one level: critical force per orientation
+    and packing (c: the cluster event, d: the drop event), per-packing and overall means."""
+    res = (doc.get("provenance", {}).get("history", {}).get(level) or {}).get("result") or {}
+    rows = []
+    for key, h in (("grit_h230", "230 um"), ("grit_h280", "280 um")):
+        g = res.get(key)
+        if not g:
+            continue
+        angles = [a["angle_deg"] for a in next(iter(g["per_seed"].values()))["per_angle"]]
+        if not rows:
+            rows = ["| H | packing (seed) | " + " | ".join(f"{a:g} deg" for a in angles)
+                    + " | mean | std | boundary bonds |", "|---|---|" + "---|" * (len(angles) + 3)]
+        for seed, ps in g["per_seed"].items():
+            cells = [f"{a['critical_force_n']:.1f} {a['critical_by'][0]}" for a in ps["per_angle"]]
+            nb = [a["n_boundary_bonds"] for a in ps["per_angle"]]
+            rows.append(f"| {h} | {seed} | " + " | ".join(cells) + f" | {ps['mean_n']:.1f} | {ps['std_n']:.1f} | "
+                        f"{min(nb)}-{max(nb)} |")
+        rows.append(f"| {h} | all {sum(len(p['per_angle']) for p in g['per_seed'].values())} | "
+                    + " | ".join("" for _ in angles) + f" | **{g['mean_n']:.1f}** | {g['std_all_n']:.1f} | |")
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("file", nargs="?", default=None, help="DEM parameter file (default: the shipped one)")
+    ap.add_argument("--grit", metavar="LEVEL", help="print the grit-shear runs of LEVEL instead")
     a = ap.parse_args(argv)
     import json
     from pathlib import Path
@@ -104,7 +129,7 @@ def main(argv=None) -> int:
     except (OSError, json.JSONDecodeError) as exc:
         print(f"file = {str(path)!r}: cannot read a JSON parameter file ({exc})", file=sys.stderr)
         return 2
-    print(report(doc))
+    print(grit_table(doc, a.grit) if a.grit else report(doc))
     return 0
 
 

@@ -35,3 +35,15 @@ def test_main_reads_a_file_and_names_a_bad_one(tmp_path, capsys):
     assert "Drift of the calibrated micro-parameters" in capsys.readouterr().out
     assert main([str(tmp_path / "missing.json")]) == 2
     assert "missing.json" in capsys.readouterr().err
+
+
+def test_grit_table_lists_every_run_and_the_means():
+    from dem.levels import grit_table
+    doc = _doc()
+    runs = [{"angle_deg": a, "critical_force_n": 10.0 + a, "critical_by": "drop", "n_boundary_bonds": 20 + k}
+            for k, a in enumerate((0.0, 30.0))]
+    doc["provenance"]["history"]["coarse"]["result"]["grit_h230"] = {
+        "mean_n": 25.0, "std_all_n": 15.0, "per_seed": {"0": {"mean_n": 25.0, "std_n": 15.0, "per_angle": runs}}}
+    text = grit_table(doc, "coarse")
+    assert "| 230 um | 0 | 10.0 d | 40.0 d | 25.0 | 15.0 | 20-21 |" in text
+    assert "**25.0**" in text and "280 um" not in text
