@@ -12,9 +12,10 @@ from dem.virtual.bend import BendProtocol
 def test_bend_peak_moves_less_than_2_percent_when_velocity_halves():
     """Matrix bar, shipped coarse parameters, the code's bend protocol at v (0.25 m/s) and v / 2.
 
-    Measured with the calibration of 2026-12-14 02:06 UTC: peak 12653 N at 0.25 m/s, 12490 N at 0.125
-    m/s, 1.3 % (at the earlier 0.5 m/s the peak was chaotic: a 0.1 nm perturbation of the discs moved
-    it 3 %, and 0.5 against 0.25 m/s was 4.9-7.0 %; docs/dem.md, Loading rate). The runs are
+    Measured with the spectral timestep and the coarse calibration of 2026-12-14 03:44 UTC: peak 12689 N
+    at 0.25 m/s, 12500 N at 0.125 m/s, 1.5 % (under the PFC rule and the 02:06 file: 12653 / 12490 N,
+    1.3 %; at the earlier 0.5 m/s the peak was chaotic: a 0.1 nm perturbation of the discs moved it
+    3 %, and 0.5 against 0.25 m/s was 4.9-7.0 %; docs/dem.md, Loading rate). The runs are
     deterministic; the bound is the issue's 2 %."""
     v = BendProtocol().velocity_m_s
     a = run("matrix", progress=False, vtk=False)
