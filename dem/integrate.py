@@ -17,10 +17,12 @@ Rigid clumps (the fast diamond option): a grain's member discs move as one
 rigid body whose mass and polar moment are those of the hexagon; forces and
 torques on members are summed to the clump about its centre.
 
-Stable timestep: dt_crit = min over particles of sqrt(m / k_t) and
+Stable timestep, PFC's estimate (:func:`critical_timestep`; the ``"pfc"`` rule of
+dem.engine.Simulation): dt_crit = min over particles of sqrt(m / k_t) and
 sqrt(I / k_r), with k_t and k_r the sums of the translational and rotational
-stiffnesses of the particle's bonds (PFC's estimate, Itasca; Potyondy &
-Cundall 2004 Sec. 2.3); dt = safety * dt_crit, 0 < safety <= 1.
+stiffnesses of the particle's bonds (Itasca; Potyondy & Cundall 2004 Sec. 2.3);
+dt = safety * dt_crit, 0 < safety <= 1. The default rule is velocity-Verlet's own
+limit 2 / omega_max of the whole packing (dem.stability), 1.5-1.7 x this estimate.
 """
 
 from __future__ import annotations
