@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from .bonds import C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS
+from .bonds import C_EC, C_KNKS, C_LAM, C_PBKNKS, K_KN, K_KNB, bond_constants
 
 
 def _pair_rows(x, r, i, j, kn, ks, kr):
@@ -68,18 +68,15 @@ def _pair_rows(x, r, i, j, kn, ks, kr):
 
 
 def bond_springs(r, bi, bj, bfam, table):
-    """(K_n, K_s, K_r) of every bond: contact plus parallel bond (dem.bonds' expressions, vectorised)."""
-    ra, rb = r[bi], r[bj]
+    """(K_n, K_s, K_r) of every bond: contact plus parallel bond. The two stiffnesses that need a division
+    come from :func:`dem.bonds.bond_constants`, the kernel's own per-bond constants."""
+    bk = bond_constants(r, bi, bj, bfam, np.zeros(len(bi)), table)
+    kn, knb = bk[:, K_KN], bk[:, K_KNB]
     fam = table[bfam]
-    rmin = np.minimum(ra, rb)
-    kn = fam[:, C_EC] * 2.0 * rmin / (ra + rb)
-    ks = kn / fam[:, C_KNKS]
-    rad = fam[:, C_LAM] * rmin
+    rad = fam[:, C_LAM] * np.minimum(r[bi], r[bj])
     area = 2.0 * rad
     inertia = 2.0 / 3.0 * rad**3
-    knb = fam[:, C_PBE] / (ra + rb)
-    ksb = knb / fam[:, C_PBKNKS]
-    return kn + knb * area, ks + ksb * area, knb * inertia
+    return kn + knb * area, kn / fam[:, C_KNKS] + knb / fam[:, C_PBKNKS] * area, knb * inertia
 
 
 def contact_springs(r, pfam, ci, cj, table):
