@@ -144,7 +144,8 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     extra = {k: v for k, v in out.items() if k not in ("deflection_mm", "force_n", "peak_force_n", "trs_mpa",
                                                          "stiffness_n_per_mm", "crack_path_mm", "debonded_grains",
                                                          "ucs_mpa", "e_gpa", "nu", "critical_force_n")}
-    extra.update({"energies_j_per_m": sim.energies(), "dt_s": sim.dt, "dt_crit_s": sim.dt_crit, "timestep_rule": sim.timestep_rule, "steps": sim.step,
+    extra.update({"energies_j_per_m": sim.energies(), "dt_s": sim.dt, "dt_crit_s": sim.dt_crit,
+                  "timestep_rule": sim.timestep_rule, "steps": sim.step,
                   "model": sim.model.stats, "grain_model": grain_model, "local_damping": sim.alpha,
                   "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads})
     if test == "compression":

@@ -147,6 +147,8 @@ class Simulation:
         self.cfs = np.zeros(0)
         self.cptr_i = np.zeros(n + 1, np.int64)
         self.x_ref = self.x.copy()
+        # the contact and wall lists (the spectral timestep counts the contacts' springs; _rebuild does not read dt)
+        self._rebuild(margin=self.skin)
         # time
         self.timestep_rule = timestep
         self.dt_pfc = float(critical_timestep(self.r, self.m, self.mom_i, self.body, self.c_m, self.c_i,
@@ -156,8 +158,6 @@ class Simulation:
             self.dt_crit = self.dt_pfc
             rule = "PFC's min sqrt(m/k_t), sqrt(I/k_r) over particles"
         else:
-            # the Verlet list is needed for the contacts' springs: build it first (_rebuild does not read dt)
-            self._rebuild(margin=self.skin)
             self.spectral = spectral_timestep(self.x, self.r, self.m, self.mom_i, self.body, self.cx, self.c_m,
                                               self.c_i, self.bi, self.bj, self.bfam, self.table, self.ci, self.cj,
                                               self.pfam, wall_kn=2.0 * self.table[0, 0])
@@ -180,7 +180,6 @@ class Simulation:
         self.box_hi = hi + escape * size
         self.fixed_mask = np.zeros(n, bool)
         self.threads = threads_for(n)
-        self._rebuild(margin=self.skin)
 
     # --------------------------------------------------------------- setup
     def add_circle_wall(self, name, centre, radius, velocity=(0.0, 0.0), kn=None):

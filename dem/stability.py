@@ -80,11 +80,10 @@ def bond_springs(r, bi, bj, bfam, table):
 
 
 def contact_springs(r, pfam, ci, cj, table):
-    """(K_n, K_s, 0) of unbonded contacts: the linear contact of the pair's family (matrix unless both
-    discs are diamond, as dem.contacts picks it)."""
+    """(K_n, K_s, 0) of unbonded contacts: the linear contact of the pair's family, picked as
+    :func:`dem.contacts.pair_family` does (the discs' family if they share it, else the boundary)."""
     ra, rb = r[ci], r[cj]
-    fam_id = np.where((pfam[ci] == 1) & (pfam[cj] == 1), 1, np.where((pfam[ci] == 1) | (pfam[cj] == 1), 2, 0))
-    fam = table[fam_id]
+    fam = table[np.where(pfam[ci] == pfam[cj], pfam[ci], 2)]
     kn = fam[:, C_EC] * 2.0 * np.minimum(ra, rb) / (ra + rb)
     return kn, kn / fam[:, C_KNKS], np.zeros_like(kn)
 
