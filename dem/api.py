@@ -116,7 +116,7 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
                   protocol=protocol)
         rec.save(path)
         return rec
-    from .virtual.bend import run_bend
+    from .virtual.bend import BendProtocol, run_bend
     from .virtual.common import make_simulation
     from .virtual.compression import CompressionProtocol, run_compression
     from .virtual.grit_shear import run_grit_shear
@@ -128,8 +128,9 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
         frame = VtkSeries(out_dir, prefix=f"dem_{test}")
     spec = layout.specimen
     if test == "bend":
-        sim = make_simulation(layout, level, resolution, seed, grain_model)
-        out = run_bend(sim, layout, protocol, progress, frame)
+        proto = protocol or BendProtocol()
+        sim = make_simulation(layout, level, resolution, seed, grain_model, inertia_scale=proto.inertia_scale)
+        out = run_bend(sim, layout, proto, progress, frame)
     elif test == "compression":
         proto = protocol or CompressionProtocol()
         sim = make_simulation(None, level, resolution, seed, grain_model, box_mm=(proto.side_mm, proto.side_mm))

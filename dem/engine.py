@@ -59,7 +59,7 @@ def threads_for(n_particles: int) -> int:
 class Simulation:
     def __init__(self, model, table: np.ndarray, densities: tuple[float, float], alpha: float = DEFAULT_ALPHA,
                  safety: float | None = None, dt: float | None = None, escape: float = 0.5,
-                 timestep: str | None = None):
+                 timestep: str | None = None, inertia_scale: float = 1.0):
         if timestep is None:
             timestep = DEFAULT_TIMESTEP
         if timestep not in TIMESTEP_RULES:
@@ -70,6 +70,8 @@ class Simulation:
             raise ValueError(f"timestep safety = {safety!r}: allowed 0 < safety <= 1")
         if not (0.0 <= alpha < 1.0):
             raise ValueError(f"local damping alpha = {alpha!r}: allowed 0 <= alpha < 1")
+        if not (isinstance(inertia_scale, (int, float)) and math.isfinite(inertia_scale) and inertia_scale >= 1.0):
+            raise ValueError(f"inertia_scale = {inertia_scale!r}: allowed a number >= 1 (1: the discs' own 0.5 m r^2)")
         self.model = model
         self.table = np.ascontiguousarray(table, dtype=np.float64)
         self.alpha = float(alpha)
@@ -82,7 +84,11 @@ class Simulation:
         self.body = model.body.astype(np.int64)
         rho = np.where(self.pfam == 1, densities[1], densities[0])
         self.m = rho * math.pi * self.r**2
-        self.mom_i = 0.5 * self.m * self.r**2
+        # rotational density scaling (quasi-static tests only, docs/dem.md, Timestep): the discs' polar
+        # moments times inertia_scale; the stiffest modes of the packing are the discs' rotations, so this
+        # raises the stable timestep (x1.25 at inertia_scale 3 on the coarse segment) and leaves the mass alone
+        self.inertia_scale = float(inertia_scale)
+        self.mom_i = self.inertia_scale * 0.5 * self.m * self.r**2
         self.v = np.zeros((n, 2))
         self.th = np.zeros(n)
         self.w = np.zeros(n)

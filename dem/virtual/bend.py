@@ -67,6 +67,12 @@ class BendProtocol:
     frames: int = 20           # VTK frames over the run (if a frame callback is given)
     slow_factor: float = 1.0   # pin speed after the first matrix bond breaks, fraction of velocity_m_s
     slow_ramp_s: float = 2e-5  # linear change of speed to slow_factor x velocity over this time
+    # alpha of the local damping during the test; lower alpha passed the rate check at 0.5 m/s but made
+    # the peak depend on the ramp by 3-4 % (docs/dem.md, Loading rate), so 0.7 stays
+    local_damping: float = 0.7
+    # rotational density scaling of the discs (dem.engine.Simulation): x1.44 / x1.25 timestep on the coarse
+    # bar / segment at 3, stiffness within 0.4 %, but the bar's peak +4.1 % (docs/dem.md, Loading rate): off
+    inertia_scale: float = 1.0
 
     def __post_init__(self):
         checks = {"velocity_m_s": (self.velocity_m_s > 0, "> 0"), "ramp_s": (self.ramp_s > 0, "> 0"),
@@ -76,7 +82,9 @@ class BendProtocol:
                   "record_every": (isinstance(self.record_every, int) and self.record_every >= 1, "an integer >= 1"),
                   "frames": (isinstance(self.frames, int) and self.frames >= 0, "an integer >= 0"),
                   "slow_factor": (0 < self.slow_factor <= 1, "0 < f <= 1"),
-                  "slow_ramp_s": (self.slow_ramp_s > 0, "> 0")}
+                  "slow_ramp_s": (self.slow_ramp_s > 0, "> 0"),
+                  "local_damping": (0 <= self.local_damping < 1, "0 <= alpha < 1"),
+                  "inertia_scale": (self.inertia_scale >= 1, ">= 1")}
         for name, (ok, allowed) in checks.items():
             if not ok:
                 raise ValueError(f"BendProtocol.{name} = {getattr(self, name)!r}: allowed {allowed}")
@@ -89,6 +97,10 @@ def _face_group(x, r_mean, xc, y_face, half_x=0.5e-3):
 def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool = True, frame=None) -> dict:
     """Drive the bend test on ``sim`` (built from ``layout``); return the measured quantities."""
     p = protocol or BendProtocol()
+    if sim.inertia_scale != p.inertia_scale:
+        raise ValueError(f"run_bend: the simulation's inertia_scale {sim.inertia_scale!r} is not the protocol's "
+                         f"{p.inertia_scale!r}; build it with make_simulation(..., inertia_scale=protocol.inertia_scale)")
+    sim.alpha = float(p.local_damping)
     spec = layout.specimen
     pins = spec.pin_centres_mm()
     rp = spec.pin_radius_mm * MM

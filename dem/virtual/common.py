@@ -15,9 +15,12 @@ MM = 1e-3
 
 
 def make_simulation(layout, level_params: dict, resolution: str, seed: int, grain_model: str = "clump",
-                    box_mm=None, radius_scale: float = 1.0, alpha: float | None = None, timestep: str | None = None):
+                    box_mm=None, radius_scale: float = 1.0, alpha: float | None = None, timestep: str | None = None,
+                    inertia_scale: float = 1.0):
     model = build_model(layout, resolution, seed, grain_model, box_mm=box_mm, radius_scale=radius_scale)
-    kw = {"timestep": timestep} if alpha is None else {"alpha": alpha, "timestep": timestep}
+    kw = {"timestep": timestep, "inertia_scale": inertia_scale}
+    if alpha is not None:
+        kw["alpha"] = alpha
     sim = Simulation(model, family_table(level_params),
                      (level_params["matrix"]["density_kg_m3"], level_params["diamond"]["density_kg_m3"]), **kw)
     return sim

@@ -71,3 +71,18 @@ def test_spectral_rule_is_above_pfc_and_checked(start_params):
         sim.add_plane_wall("platen", (0.0, 0.0), (0.0, 1.0), kn=4.0 * lvl["matrix"]["contact_modulus_pa"])
     with pytest.raises(ValueError, match="timestep = 'cfl'"):
         Simulation(model, P.family_table(lvl), (8900.0, 3500.0), timestep="cfl")
+
+
+def test_inertia_scale_raises_the_timestep_and_is_checked(start_params):
+    """Rotational density scaling: the discs' polar moments x f. The stiffest modes of a bonded packing
+    are the discs' rotations (docs/dem.md, Timestep), so the spectral limit grows with f, by less than
+    sqrt(f) (the translations take over); the mass is untouched. f < 1 is refused."""
+    lvl = start_params["levels"]["coarse"]
+    model = build_model(None, "coarse", seed=1, box_mm=(2.0, 2.0))
+    base = Simulation(model, P.family_table(lvl), (8900.0, 3500.0))
+    scaled = Simulation(model, P.family_table(lvl), (8900.0, 3500.0), inertia_scale=3.0)
+    assert np.array_equal(scaled.m, base.m)
+    assert np.allclose(scaled.mom_i, 3.0 * base.mom_i, rtol=1e-15)
+    assert 1.05 < scaled.dt / base.dt < np.sqrt(3.0)
+    with pytest.raises(ValueError, match="inertia_scale"):
+        Simulation(model, P.family_table(lvl), (8900.0, 3500.0), inertia_scale=0.5)

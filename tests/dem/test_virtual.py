@@ -90,6 +90,23 @@ def test_grit_and_bend_protocols_reject_bad_values():
         GritShearProtocol(confirm=0)
     with pytest.raises(ValueError, match=r"BendProtocol.slow_factor = 1.5: allowed 0 < f <= 1"):
         BendProtocol(slow_factor=1.5)
+    with pytest.raises(ValueError, match=r"BendProtocol.local_damping = 1.0: allowed 0 <= alpha < 1"):
+        BendProtocol(local_damping=1.0)
+    with pytest.raises(ValueError, match=r"BendProtocol.inertia_scale = 0.5: allowed >= 1"):
+        BendProtocol(inertia_scale=0.5)
+
+
+def test_bend_refuses_a_simulation_built_with_another_inertia_scale():
+    """The timestep is set when the simulation is built, so the protocol's inertia_scale must be the
+    simulation's; a mismatch is an error before any step."""
+    from dem.api import _check_inputs
+    from dem.virtual.bend import run_bend
+    from dem.virtual.common import make_simulation
+    layout, level, _ = _check_inputs("matrix", "bend", "coarse", 0, None, "clump")
+    sim = make_simulation(layout, level, "coarse", 0)
+    with pytest.raises(ValueError, match="inertia_scale 1.0 is not the protocol's 3.0"):
+        run_bend(sim, layout, BendProtocol(inertia_scale=3.0), progress=False)
+    assert sim.step == 0
 
 
 def test_apparent_modulus_is_euler_bernoulli_on_the_record_stiffness():
