@@ -60,6 +60,19 @@ def test_compression_gives_ucs_e_nu():
     assert rec.e_gpa > 0
 
 
+def test_compression_ucs_moves_less_than_2_percent_when_platen_speed_halves():
+    """Matrix block, shipped coarse parameters, the code's platen speed (0.5 m/s) and half of it.
+
+    Measured 2026-12-14 (coarse level of 03:44): UCS 3103.2 / 3087.5 MPa (0.5 %), E 27.857 / 27.854 GPa;
+    at default 1878.2 / 1879.5 MPa (docs/dem.md, Loading rate). The bound is the issue's 2 %."""
+    from dem.virtual.compression import CompressionProtocol
+    v = CompressionProtocol().velocity_m_s
+    a = run("matrix", test="compression", progress=False, vtk=False)
+    b = run("matrix", test="compression", progress=False, vtk=False, protocol=CompressionProtocol(velocity_m_s=v / 2))
+    assert abs(a.ucs_mpa / b.ucs_mpa - 1) < 0.02, f"UCS {a.ucs_mpa:.1f} MPa at {v} m/s, {b.ucs_mpa:.1f} at {v / 2}"
+    assert abs(a.e_gpa / b.e_gpa - 1) < 0.02
+
+
 def test_first_drop_rule_ignores_one_record_dips_and_needs_damage():
     """The grit-shear critical-force rule (dem.virtual.grit_shear.FirstDrop) on made-up records."""
     from dem.virtual.grit_shear import FirstDrop
