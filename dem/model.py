@@ -82,7 +82,7 @@ def build_model(layout, resolution: str = "coarse", seed: int = 0, grain_model: 
         verts = np.zeros((0, 6, 2))
     top = max(height, float(verts[:, :, 1].max()) if len(verts) else height)
     rmean = res["mean_radius_mm"] * MM * radius_scale
-    pk = pack_box_cached(width, top, rmean, res["radius_ratio"], seed)
+    pk = pack_box_cached(width, top, rmean, res["radius_ratio"], seed, max_iter=res["max_sweeps"])
     x, r = pk.x.copy(), pk.r.copy()
     grain = -np.ones(len(r), np.int64)
     for g in range(len(verts)):

@@ -22,12 +22,19 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-# Resolution levels: mean disc radius and radius ratio. r_mean 0.1 mm at
-# coarse gives about 30 discs through the 6 mm height.
+# Resolution levels: mean disc radius, radius ratio, and the Gauss-Seidel sweeps allowed before the solid
+# fraction steps down. r_mean 0.1 mm at coarse gives about 30 discs through the 6 mm height. The sweeps
+# needed grow with the number of discs: the 30 x 6 mm bar converged at 0.82 in 5,703 sweeps at coarse
+# (4,604 discs) and 7,036 at default (18,415), but not in 8,000 at fine (73,660 discs; the largest overlap
+# still 0.040 r_min, falling ~25 % per 2,000 sweeps), which then stepped down to a looser 0.81 (porosity
+# 0.190 against 0.181, coordination 4.23 against 4.32): a softer bar, not a finer one (docs/dem.md,
+# Packing). Hence 40,000 at fine; coarse and default keep 8,000, the packings their shipped calibrations
+# were made on.
+DEFAULT_MAX_SWEEPS = 8000
 RESOLUTIONS = {
-    "coarse": dict(mean_radius_mm=0.10, radius_ratio=1.66),
-    "default": dict(mean_radius_mm=0.05, radius_ratio=1.66),
-    "fine": dict(mean_radius_mm=0.025, radius_ratio=1.66),
+    "coarse": dict(mean_radius_mm=0.10, radius_ratio=1.66, max_sweeps=DEFAULT_MAX_SWEEPS),
+    "default": dict(mean_radius_mm=0.05, radius_ratio=1.66, max_sweeps=DEFAULT_MAX_SWEEPS),
+    "fine": dict(mean_radius_mm=0.025, radius_ratio=1.66, max_sweeps=40000),
 }
 SOLID_FRACTION = 0.82    # disc area / box area (2D random close packing is about 0.84)
 OVERLAP_TOL = 1e-2       # largest overlap left, as a fraction of r_min (bonds take d0 as reference, so no locked-in force)
@@ -121,11 +128,12 @@ def _relax(x, r, width, height, cell, max_iter, tol):
 
 
 def pack_box(width_m: float, height_m: float, mean_radius_m: float, radius_ratio: float, seed: int,
-             solid_fraction: float = SOLID_FRACTION, max_iter: int = 8000) -> Packing:
+             solid_fraction: float = SOLID_FRACTION, max_iter: int = DEFAULT_MAX_SWEEPS) -> Packing:
     """Pack the box [0, width] x [0, height] (m) with discs of the given mean radius (m)."""
     if not (radius_ratio >= 1.0):
         raise ValueError(f"radius_ratio = {radius_ratio!r}: allowed >= 1")
-    # small boxes jam earlier (wall effect): step the fraction down until the overlaps go
+    # small boxes jam earlier (wall effect): step the fraction down until the overlaps go (large boxes need
+    # more sweeps, max_iter, before they converge; RESOLUTIONS)
     for attempt in range(10):
         try:
             return _pack_once(width_m, height_m, mean_radius_m, radius_ratio, seed, solid_fraction - 0.01 * attempt,
@@ -168,9 +176,12 @@ def cache_dir():
     return Path(base) / "dem_packings"
 
 
-def pack_box_cached(width_m: float, height_m: float, mean_radius_m: float, radius_ratio: float, seed: int) -> Packing:
+def pack_box_cached(width_m: float, height_m: float, mean_radius_m: float, radius_ratio: float, seed: int,
+                    max_iter: int = DEFAULT_MAX_SWEEPS) -> Packing:
     """:func:`pack_box`, memoised on disk (the packing is a pure function of its arguments)."""
     key = f"w{width_m:.9g}_h{height_m:.9g}_r{mean_radius_m:.9g}_q{radius_ratio:.6g}_f{SOLID_FRACTION:g}_t{OVERLAP_TOL:g}_s{seed}"
+    if max_iter != DEFAULT_MAX_SWEEPS:
+        key += f"_i{max_iter}"
     path = cache_dir() / f"{key}.npz"
     if path.is_file():
         try:
@@ -179,7 +190,7 @@ def pack_box_cached(width_m: float, height_m: float, mean_radius_m: float, radiu
                            iterations=int(z["iterations"]), max_overlap=float(z["max_overlap"]))
         except Exception:  # a torn cache file is simply rebuilt
             pass
-    p = pack_box(width_m, height_m, mean_radius_m, radius_ratio, seed)
+    p = pack_box(width_m, height_m, mean_radius_m, radius_ratio, seed, max_iter=max_iter)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{np.random.default_rng().integers(1 << 30)}.tmp.npz")

@@ -18,6 +18,18 @@ def test_packing_reproducible_by_seed_and_seed_matters():
     assert not np.array_equal(a.x, c.x)
 
 
+def test_packing_steps_down_only_when_the_sweeps_run_out():
+    """A box that needs more Gauss-Seidel sweeps than allowed is packed looser (the solid fraction steps
+    down by 0.01), which is why the fine level allows more sweeps (dem.packing.RESOLUTIONS): measured, the
+    6 x 6 mm coarse box converges at 0.82 in 7,503 sweeps (910 discs) and steps down with 2,000."""
+    from dem.packing import RESOLUTIONS
+    full = pack_box(6e-3, 6e-3, 1e-4, 1.66, seed=0)
+    short = pack_box(6e-3, 6e-3, 1e-4, 1.66, seed=0, max_iter=2000)
+    assert len(full.r) == 910 and full.iterations == 7503
+    assert len(short.r) < len(full.r)
+    assert RESOLUTIONS["fine"]["max_sweeps"] > RESOLUTIONS["default"]["max_sweeps"]
+
+
 def test_packing_quality_coarse_bar():
     """Overlaps below 1 % of r_min, discs inside the box, porosity 0.17-0.20, coordination 3.5-4.5
     (measured for the coarse 30 x 6 mm bar, seed 0: porosity 0.181, coordination 3.97)."""
