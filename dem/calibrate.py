@@ -58,6 +58,8 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from cases import atomic_write_text, get_layout
 
 from . import params as P
@@ -116,6 +118,16 @@ def _moduli_readings(level_name, level, seed, progress, compression=True) -> dic
            "force_band_n": [0.1 * f_peak, 0.4 * f_peak]}
     if compression:
         _add_compression(out, level_name, level, seed, progress)
+    return out
+
+
+def _mean_readings(level_name, level, seeds, progress) -> dict:
+    """:func:`_moduli_readings` (no compression) averaged over packings ``seeds``; one seed: that reading."""
+    each = [_moduli_readings(level_name, level, sd, progress, compression=False) for sd in seeds]
+    if len(each) == 1:
+        return each[0]
+    out = {k: (float(np.mean([e[k] for e in each])) if isinstance(v, float) else v) for k, v in each[0].items()}
+    out["per_seed"] = {str(sd): e for sd, e in zip(seeds, each)}
     return out
 
 
@@ -216,21 +228,30 @@ def start_level(structure: str) -> dict:
 
 def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter: int = 5, progress: bool = True,
                     log=print, structure: str = "pb_only", start: dict | None = None,
-                    start_label: str = "Table 4", fit_ucs: bool = False) -> tuple[dict, dict]:
+                    start_label: str = "Table 4", fit_ucs: bool = False, packings: int = 1) -> tuple[dict, dict]:
     """Calibrate one level; returns (family blocks, history).
+
+    packings: the matrix bar's E and TRS (steps 1 and 2) are fitted on their mean over this many packings
+    (seeds ``seed`` .. ``seed + packings - 1``); 1, a single packing, is what the shipped file used. At
+    coarse the bending reading scatters by 8 % between packings and seed 0 is the softest of four
+    (docs/dem.md, Refinement), so one packing fits the moduli to its own draw.
 
     start: the family blocks to start from (default Table 4 in ``structure``), e.g. a coarser level's
     calibrated values: the same steps run from there (fewer iterations); the history says where it
     started. With a start, the boundary strength keeps the start's boundary / matrix ratio when the
     matrix strength moves (step 2), instead of restarting at the matrix strength."""
+    if not (isinstance(packings, int) and packings >= 1):
+        raise ValueError(f"packings = {packings!r}: allowed an integer >= 1")
+    seeds = tuple(range(seed, seed + packings))
     level = copy.deepcopy(start) if start is not None else start_level(structure)
     b_over_m = (level["boundary"]["pb_tensile_pa"] / level["matrix"]["pb_tensile_pa"]) if start is not None else 1.0
     from .engine import DEFAULT_TIMESTEP
     hist: dict = {"targets": TARGETS, "structure": structure, "start": start_label, "fit_ucs": fit_ucs,
-                  "timestep_rule": DEFAULT_TIMESTEP, "start_values": copy.deepcopy(level), "steps": []}
+                  "timestep_rule": DEFAULT_TIMESTEP, "start_values": copy.deepcopy(level), "steps": [],
+                  "matrix_seeds": list(seeds)}
     # 1. moduli (matrix; the boundary takes the matrix moduli), to the lab's bending modulus read on
     #    the loading-pin travel (Euler-Bernoulli), as the lab and the FEM read it
-    readings = [_moduli_readings(level_name, level, seed, progress, compression=False)]
+    readings = [_mean_readings(level_name, level, seeds, progress)]
     scales = [1.0]
     for _ in range(MAX_E_STEPS):
         r = readings[-1]["e_app_pin_travel_gpa"]
@@ -247,7 +268,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
         for k in ("contact_modulus_pa", "pb_modulus_pa"):
             level["matrix"][k] *= f
             level["boundary"][k] = level["matrix"][k]
-        readings.append(_moduli_readings(level_name, level, seed, progress, compression=False))
+        readings.append(_mean_readings(level_name, level, seeds, progress))
     _add_compression(readings[-1], level_name, level, seed, progress)
     scale = scales[-1]
     mod = readings[-1]
@@ -263,16 +284,24 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
 
     def trs_of(s):
         _set_strength(level["matrix"], s)
-        rec = _run(matrix, "bend", level_name, level, seed, progress)
-        hist["steps"].append({"step": "trs", "pb_tensile_pa": s, "trs_mpa": rec.trs_mpa,
+        recs = [_run(matrix, "bend", level_name, level, sd, progress) for sd in seeds]
+        trs_each = [r.trs_mpa for r in recs]
+        trs_mean = None if any(t is None for t in trs_each) else float(np.mean(trs_each))
+
+        def mean(get):
+            vals = [get(r) for r in recs]
+            return None if any(v is None for v in vals) else float(np.mean(vals))
+        hist["steps"].append({"step": "trs", "pb_tensile_pa": s, "trs_mpa": trs_mean,
                               "pb_shear_over_tensile": level["matrix"]["pb_shear_pa"] / level["matrix"]["pb_tensile_pa"],
-                              "peak_force_n": rec.peak_force_n, "stiffness_n_per_mm": rec.stiffness_n_per_mm,
-                              "e_app_pin_travel_gpa": rec.extra["e_app_pin_travel_gpa"],
-                              "stiffness_midspan_gauge_n_per_mm": rec.extra["stiffness_midspan_gauge_n_per_mm"],
-                              "e_app_midspan_gauge_gpa": rec.extra["e_app_midspan_gauge_gpa"],
-                              "wall_s": rec.wall_s})
-        trs_recs[s] = rec
-        return rec.trs_mpa
+                              "peak_force_n": mean(lambda r: r.peak_force_n),
+                              "stiffness_n_per_mm": mean(lambda r: r.stiffness_n_per_mm),
+                              "e_app_pin_travel_gpa": mean(lambda r: r.extra["e_app_pin_travel_gpa"]),
+                              "stiffness_midspan_gauge_n_per_mm": mean(lambda r: r.extra["stiffness_midspan_gauge_n_per_mm"]),
+                              "e_app_midspan_gauge_gpa": mean(lambda r: r.extra["e_app_midspan_gauge_gpa"]),
+                              "wall_s": sum(r.wall_s for r in recs),
+                              **({"trs_mpa_per_seed": trs_each} if len(seeds) > 1 else {})})
+        trs_recs[s] = hist["steps"][-1]
+        return trs_mean
 
     s_best, trs, _ = solve_scale(trs_of, level["matrix"]["pb_tensile_pa"], TARGETS["trs_mpa"], tol, max_iter, log,
                                  f"[{level_name}] TRS")
@@ -321,17 +350,17 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
                                          log, f"[{level_name}] TRS (refit at tau_pb / sigma_pb = {r_best:.4g})")
             _set_strength(level["matrix"], s_best)
         s_best = level["matrix"]["pb_tensile_pa"]
-        trs = trs_recs[s_best].trs_mpa
+        trs = trs_recs[s_best]["trs_mpa"]
     ucs_of(r_best)
     rec = ucs_recs[r_best]
     log(f"[{level_name}] UCS {rec.ucs_mpa} MPa (lab {TARGETS['ucs_mpa']}) at tau_pb / sigma_pb = {r_best:.4g}, "
         f"E(10-40 % of peak) {rec.e_gpa} GPa")
     best = trs_recs[s_best]
     hist["result"] = {"e_app_pin_travel_elastic_gpa": mod["e_app_pin_travel_gpa"],
-                      "e_app_pin_travel_trs_run_gpa": best.extra["e_app_pin_travel_gpa"],
-                      "stiffness_pin_travel_n_per_mm": best.stiffness_n_per_mm,
-                      "stiffness_midspan_gauge_n_per_mm": best.extra["stiffness_midspan_gauge_n_per_mm"],
-                      "e_app_midspan_gauge_trs_run_gpa": best.extra["e_app_midspan_gauge_gpa"],
+                      "e_app_pin_travel_trs_run_gpa": best["e_app_pin_travel_gpa"],
+                      "stiffness_pin_travel_n_per_mm": best["stiffness_n_per_mm"],
+                      "stiffness_midspan_gauge_n_per_mm": best["stiffness_midspan_gauge_n_per_mm"],
+                      "e_app_midspan_gauge_trs_run_gpa": best["e_app_midspan_gauge_gpa"],
                       "e_timoshenko_gauge_gpa": mod["e_timoshenko_gauge_gpa"],
                       "e_compression_elastic_gpa": mod["e_compression_elastic_gpa"],
                       "nu_elastic": mod["nu_compression"], "trs_mpa": trs, "ucs_mpa": rec.ucs_mpa,
@@ -475,7 +504,7 @@ def _existing(out_path) -> dict | None:
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
               structure: str = "pb_only", start_from: str | None = None, cache_dir="default",
-              only: str | None = None, fit_ucs: bool = False) -> dict:
+              only: str | None = None, fit_ucs: bool = False, packings: int = 1) -> dict:
     """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
 
     If out_path already holds a file this calibration wrote, its levels not in ``resolutions`` are kept
@@ -492,6 +521,8 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
         raise ValueError(f"structure = {structure!r}: allowed {list(STRUCTURES)}")
     if only not in (None, "diamond"):
         raise ValueError(f"only = {only!r}: allowed None (every step) or 'diamond'")
+    if not (isinstance(packings, int) and packings >= 1):
+        raise ValueError(f"packings = {packings!r}: allowed an integer >= 1")
     old = _existing(out_path)
     if only == "diamond":
         missing = [lvl for lvl in resolutions if old is None or lvl not in old["levels"]]
@@ -520,7 +551,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             levels[lvl], history[lvl] = calibrate_level(
                 lvl, seed=seed, progress=progress, log=log, structure=structure, start=start,
                 start_label=f"level {start_from!r} of {out_path}" if start is not None else "Table 4",
-                fit_ucs=fit_ucs)
+                fit_ucs=fit_ucs, packings=packings)
             dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
     finally:
         _CACHE["dir"] = None
@@ -539,7 +570,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     provenance = {
         "written_by": "dem.calibrate.calibrate", "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "level_dates_utc": dates, "run_cache": None if run_cache is None else str(run_cache),
-        "seed": seed, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
+        "seed": seed, "matrix_packings": packings, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
         "uncalibrated": {f"{lvl}.diamond": "Table 4 starting values; grains are rigid clumps in the default grain "
                                            "model" for lvl in levels if "diamond" not in (history.get(lvl) or {})},
         "verification_targets": VERIFY, "grit_seeds": list(GRIT_SEEDS),

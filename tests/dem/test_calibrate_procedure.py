@@ -68,3 +68,36 @@ def test_without_fit_ucs_the_ratio_stays_and_ucs_is_reported(monkeypatch):
     assert res["matrix_pb_shear_over_tensile"] == 1.0            # Table 4's ratio, untouched
     assert res["trs_mpa"] == pytest.approx(C.TARGETS["trs_mpa"], rel=0.02)
     assert res["ucs_mpa"] == pytest.approx(2.75 * res["trs_mpa"])  # the planted UCS / TRS at r = 1
+
+
+def test_packings_fit_the_mean_over_packings_not_one_packing(monkeypatch):
+    """A planted packing effect: bending E and TRS of seed k scaled by g_k = 0.86 / 1.00 / 1.14 (mean 1),
+    the kind of draw measured at coarse (docs/dem.md, Refinement). Fitted on seed 0 alone the moduli and
+    strength come out 1 / 0.86 too high; fitted on the mean of three packings they do not."""
+    _synthetic(monkeypatch, ratio_floor=1.0)
+    g = {0: 0.86, 1: 1.0, 2: 1.14}
+    e0 = C.start_level("pb_only")["matrix"]["contact_modulus_pa"]
+
+    def fake_moduli(level_name, level, seed, progress, compression=True):
+        e = 10.0 * level["matrix"]["contact_modulus_pa"] / e0 * g[seed]
+        return {"e_app_pin_travel_gpa": e, "e_app_midspan_gauge_gpa": 1.07 * e, "k_pin_n_per_mm": 1.0,
+                "k_gauge_n_per_mm": 1.0}
+
+    def fake_run(layout, test, level_name, level, seed, progress, protocol=None):
+        trs = 4.5e-7 * level["matrix"]["pb_tensile_pa"] * g[seed]
+        return _Rec(trs_mpa=trs) if test == "bend" else _Rec(ucs_mpa=1.5 * trs, e_gpa=30.0, nu=0.1)
+
+    monkeypatch.setattr(C, "_moduli_readings", fake_moduli)
+    monkeypatch.setattr(C, "_run", fake_run)
+    one, h1 = C.calibrate_level("coarse", log=lambda *a: None, packings=1)
+    three, h3 = C.calibrate_level("coarse", log=lambda *a: None, packings=3)
+    assert h1["matrix_seeds"] == [0] and h3["matrix_seeds"] == [0, 1, 2]
+    ratio_e = three["matrix"]["contact_modulus_pa"] / one["matrix"]["contact_modulus_pa"]
+    ratio_s = three["matrix"]["pb_tensile_pa"] / one["matrix"]["pb_tensile_pa"]
+    assert ratio_e == pytest.approx(0.86, rel=0.03)
+    assert ratio_s == pytest.approx(0.86, rel=0.03)
+    readings = h3["steps"][0]["readings"]
+    assert set(readings[-1]["per_seed"]) == {"0", "1", "2"}
+    assert h3["result"]["trs_mpa"] == pytest.approx(C.TARGETS["trs_mpa"], rel=0.02)
+    with pytest.raises(ValueError, match="packings = 0"):
+        C.calibrate_level("coarse", log=lambda *a: None, packings=0)
