@@ -84,9 +84,10 @@ class Simulation:
         self.body = model.body.astype(np.int64)
         rho = np.where(self.pfam == 1, densities[1], densities[0])
         self.m = rho * math.pi * self.r**2
-        # rotational density scaling (quasi-static tests only, docs/dem.md, Timestep): the discs' polar
-        # moments times inertia_scale; the stiffest modes of the packing are the discs' rotations, so this
-        # raises the stable timestep (x1.25 at inertia_scale 3 on the coarse segment) and leaves the mass alone
+        # rotational density scaling: the discs' polar moments times inertia_scale (mass untouched). The
+        # stiffest modes of the packing are the discs' rotations, so it raises the stable timestep (x1.44 /
+        # x1.25 at 3 on the coarse bar / segment), but it moved the bend's brittle peak +4.1 % / -1.5 %
+        # (docs/dem.md, Loading rate): for elastic tests, off (1) by default
         self.inertia_scale = float(inertia_scale)
         self.mom_i = self.inertia_scale * 0.5 * self.m * self.r**2
         self.v = np.zeros((n, 2))
