@@ -121,6 +121,11 @@ def _moduli_readings(level_name, level, seed, progress, compression=True) -> dic
     return out
 
 
+def _check_packings(packings) -> None:
+    if not (isinstance(packings, int) and packings >= 1):
+        raise ValueError(f"packings = {packings!r}: allowed an integer >= 1")
+
+
 def _mean_readings(level_name, level, seeds, progress) -> dict:
     """:func:`_moduli_readings` (no compression) averaged over packings ``seeds``; one seed: that reading."""
     each = [_moduli_readings(level_name, level, sd, progress, compression=False) for sd in seeds]
@@ -240,8 +245,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     calibrated values: the same steps run from there (fewer iterations); the history says where it
     started. With a start, the boundary strength keeps the start's boundary / matrix ratio when the
     matrix strength moves (step 2), instead of restarting at the matrix strength."""
-    if not (isinstance(packings, int) and packings >= 1):
-        raise ValueError(f"packings = {packings!r}: allowed an integer >= 1")
+    _check_packings(packings)
     seeds = tuple(range(seed, seed + packings))
     level = copy.deepcopy(start) if start is not None else start_level(structure)
     b_over_m = (level["boundary"]["pb_tensile_pa"] / level["matrix"]["pb_tensile_pa"]) if start is not None else 1.0
@@ -521,8 +525,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
         raise ValueError(f"structure = {structure!r}: allowed {list(STRUCTURES)}")
     if only not in (None, "diamond"):
         raise ValueError(f"only = {only!r}: allowed None (every step) or 'diamond'")
-    if not (isinstance(packings, int) and packings >= 1):
-        raise ValueError(f"packings = {packings!r}: allowed an integer >= 1")
+    _check_packings(packings)
     old = _existing(out_path)
     if only == "diamond":
         missing = [lvl for lvl in resolutions if old is None or lvl not in old["levels"]]
