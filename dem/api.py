@@ -97,25 +97,40 @@ def run_cache_key(layout: Layout, test, resolution, seed, level: dict, grain_mod
 
 
 def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=None, progress=True, vtk=True,
-        *, grain_model="clump", protocol=None, cache_dir=None) -> ResultRecord:
+        *, grain_model="clump", protocol=None, cache_dir=None, checkpoint="auto") -> ResultRecord:
     """Run one virtual test and return the shared :class:`cases.ResultRecord`.
 
     layout: a Layout or a case name / spec; params: None (dem/params/default.json), a path or a dict;
     out_dir: where result.json and the VTK series go (VTK only if ``vtk``);
     cache_dir: a run cache (used by the calibration so that a rerun resumes): a record found under
-    :func:`run_cache_key` is returned as it was written, a new one is written there atomically."""
+    :func:`run_cache_key` is returned as it was written, a new one is written there atomically;
+    checkpoint: where a long run saves its state every few minutes (:mod:`dem.checkpoint`) so that the
+    same call, rerun after an interruption, goes on from there: "auto" (the default) puts it beside the
+    run cache's record or in ``out_dir`` (no checkpoint if neither is given), None turns it off, a path
+    names the file. The file is deleted once the record is written."""
     layout, level, source = _check_inputs(layout, test, resolution, seed, params, grain_model)
+    if not (checkpoint is None or checkpoint == "auto" or isinstance(checkpoint, (str, Path))):
+        raise ValueError(f"checkpoint = {checkpoint!r}: allowed 'auto', None or a file path")
+    key = run_cache_key(layout, test, resolution, seed, level, grain_model, protocol)
     if cache_dir is not None:
-        path = Path(cache_dir) / f"{test}-{run_cache_key(layout, test, resolution, seed, level, grain_model, protocol)}.json"
+        path = Path(cache_dir) / f"{test}-{key}.json"
         if path.exists():
             rec = ResultRecord.load(path)
             if out_dir is not None:
                 rec.save(Path(out_dir) / "result.json")
             return rec
+        if checkpoint == "auto":
+            checkpoint = Path(cache_dir) / f"{test}-{key}.checkpoint.pkl"
         rec = run(layout, test, resolution, seed, params, out_dir, progress, vtk, grain_model=grain_model,
-                  protocol=protocol)
+                  protocol=protocol, checkpoint=checkpoint)
         rec.save(path)
         return rec
+    if checkpoint == "auto":
+        checkpoint = None if out_dir is None else Path(out_dir) / f"checkpoint_{test}.pkl"
+    ck = None
+    if checkpoint is not None:
+        from .checkpoint import Checkpoint
+        ck = Checkpoint(checkpoint, key)
     from .virtual.bend import BendProtocol, run_bend
     from .virtual.common import make_simulation
     from .virtual.compression import CompressionProtocol, run_compression
@@ -130,16 +145,18 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     if test == "bend":
         proto = protocol or BendProtocol()
         sim = make_simulation(layout, level, resolution, seed, grain_model, inertia_scale=proto.inertia_scale)
-        out = run_bend(sim, layout, proto, progress, frame)
+        out = run_bend(sim, layout, proto, progress, frame, checkpoint=ck)
     elif test == "compression":
         proto = protocol or CompressionProtocol()
         sim = make_simulation(None, level, resolution, seed, grain_model, box_mm=(proto.side_mm, proto.side_mm))
-        out = run_compression(sim, proto, progress, frame)
+        out = run_compression(sim, proto, progress, frame, checkpoint=ck)
     else:
         from .virtual.grit_shear import GRIT_RADIUS_SCALE
         sim = make_simulation(layout, level, resolution, seed, grain_model, radius_scale=GRIT_RADIUS_SCALE)
-        out = run_grit_shear(sim, layout, protocol, progress, frame)
+        out = run_grit_shear(sim, layout, protocol, progress, frame, checkpoint=ck)
     wall = time.perf_counter() - t0
+    if ck is not None:
+        wall += ck.wall_before_s      # the earlier processes' share of a resumed run
     if frame is not None:
         frame.close()
     extra = {k: v for k, v in out.items() if k not in ("deflection_mm", "force_n", "peak_force_n", "trs_mpa",
@@ -149,6 +166,8 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
                   "timestep_rule": sim.timestep_rule, "steps": sim.step,
                   "model": sim.model.stats, "grain_model": grain_model, "local_damping": sim.alpha,
                   "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads})
+    if ck is not None:
+        extra["checkpoint"] = ck.info()
     if test == "compression":
         rec = ResultRecord(test=test, solver="dem", case=layout.label, resolution=resolution,
                            layout_hash=layout.content_hash(), thickness_mm=spec.thickness_mm,
@@ -174,6 +193,8 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     rec.validate()
     if out_dir is not None:
         rec.save(Path(out_dir) / "result.json")
+    if ck is not None:
+        ck.clear()
     return rec
 
 

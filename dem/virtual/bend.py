@@ -94,8 +94,12 @@ def _face_group(x, r_mean, xc, y_face, half_x=0.5e-3):
     return np.nonzero((np.abs(x[:, 0] - xc) < half_x) & (np.abs(x[:, 1] - y_face) < 2.0 * r_mean))[0]
 
 
-def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool = True, frame=None) -> dict:
-    """Drive the bend test on ``sim`` (built from ``layout``); return the measured quantities."""
+def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool = True, frame=None,
+             checkpoint=None) -> dict:
+    """Drive the bend test on ``sim`` (built from ``layout``); return the measured quantities.
+
+    checkpoint: a :class:`dem.checkpoint.Checkpoint`: the run goes on from it if it holds this run's
+    state, and saves to it every ``checkpoint.every_s`` of wall time."""
     p = protocol or BendProtocol()
     if sim.inertia_scale != p.inertia_scale:
         raise ValueError(f"run_bend: the simulation's inertia_scale {sim.inertia_scale!r} is not the protocol's "
@@ -128,6 +132,12 @@ def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool =
     matrix_bonds = np.nonzero(sim.bfam == 0)[0]
     t_below = None           # time the force fell below drop_fraction x peak (None: it is above)
     t_slow = d_slow = None   # time and pin travel when the first matrix bond broke (start of the slow phase)
+    saved = checkpoint.restore(sim) if checkpoint is not None else None
+    if saved is not None:    # the walls, groups and y_pin0 above are the same on a restored run
+        (travel, force, gauge, peak, t, t_below, t_slow, d_slow, next_frame) = (
+            saved[k] for k in ("travel", "force", "gauge", "peak", "t", "t_below", "t_slow", "d_slow", "next_frame"))
+        if frame is not None:
+            frame.frames = list(saved.get("vtk_frames", []))
     while True:
         tm = t + 0.5 * p.record_every * sim.dt
         vel = p.velocity_m_s * min(1.0, tm / p.ramp_s)
@@ -167,6 +177,10 @@ def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool =
             t_below = None
         if d >= max_travel:
             break
+        if checkpoint is not None:
+            checkpoint.tick(sim, {"travel": travel, "force": force, "gauge": gauge, "peak": peak, "t": t,
+                                  "t_below": t_below, "t_slow": t_slow, "d_slow": d_slow, "next_frame": next_frame,
+                                  "vtk_frames": list(frame.frames) if frame is not None else []})
     if bar is not None:
         bar.close()
     if frame is not None:

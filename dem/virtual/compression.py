@@ -30,7 +30,9 @@ class CompressionProtocol:
     record_every: int = 100
 
 
-def run_compression(sim, protocol: CompressionProtocol | None = None, progress: bool = True, frame=None) -> dict:
+def run_compression(sim, protocol: CompressionProtocol | None = None, progress: bool = True, frame=None,
+                    checkpoint=None) -> dict:
+    """Drive the compression test on ``sim``; ``checkpoint`` as in :func:`dem.virtual.bend.run_bend`."""
     p = protocol or CompressionProtocol()
     width, height = sim.model.width, sim.model.height
     # the platens are frictionless: once a shear band has formed, a wedge may slide out sideways by
@@ -55,6 +57,12 @@ def run_compression(sim, protocol: CompressionProtocol | None = None, progress: 
     y0 = sim.wgeo[k_top, 1]
     frame_every = max(1, int(p.max_strain * height / p.velocity_m_s / sim.dt / 40))
     next_frame = 0
+    saved = checkpoint.restore(sim) if checkpoint is not None else None
+    if saved is not None:
+        strain, stress, lateral, peak, t, next_frame = (saved[k] for k in ("strain", "stress", "lateral", "peak", "t",
+                                                                            "next_frame"))
+        if frame is not None:
+            frame.frames = list(saved.get("vtk_frames", []))
     while True:
         vel = p.velocity_m_s * min(1.0, (t + 0.5 * p.record_every * sim.dt) / p.ramp_s)
         sim.set_wall_velocity(k_top, (0.0, -vel))
@@ -80,6 +88,10 @@ def run_compression(sim, protocol: CompressionProtocol | None = None, progress: 
             break
         if e_ax >= p.max_strain:
             break
+        if checkpoint is not None:
+            checkpoint.tick(sim, {"strain": strain, "stress": stress, "lateral": lateral, "peak": peak, "t": t,
+                                  "next_frame": next_frame,
+                                  "vtk_frames": list(frame.frames) if frame is not None else []})
     if bar is not None:
         bar.close()
     strain, stress, lateral = map(np.array, (strain, stress, lateral))

@@ -1,0 +1,118 @@
+"""An interrupted run, rerun, goes on from its checkpoint and writes the record an uninterrupted run writes."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+from dem import checkpoint as C
+from dem.api import run
+from dem.engine import Simulation
+from dem.virtual.bend import BendProtocol
+from dem.virtual.compression import CompressionProtocol
+
+
+class Killed(Exception):
+    pass
+
+
+def _kill_after(monkeypatch, calls):
+    """Make Simulation.run_steps raise (a kill) on its ``calls``-th call from now on."""
+    real = Simulation.run_steps
+    count = {"n": 0}
+
+    def wrapped(self, *a, **k):
+        count["n"] += 1
+        if count["n"] == calls:
+            raise Killed
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Simulation, "run_steps", wrapped)
+    return lambda: monkeypatch.setattr(Simulation, "run_steps", real)
+
+
+def _same_record(a, b):
+    assert a.deflection_mm == b.deflection_mm
+    assert a.force_n == b.force_n
+    assert a.peak_force_n == b.peak_force_n
+    for name in ("trs_mpa", "ucs_mpa", "e_gpa", "nu", "stiffness_n_per_mm", "crack_path_mm"):
+        assert getattr(a, name) == getattr(b, name), name
+    for name in ("broken_bonds", "energies_j_per_m", "steps", "n_broken_bonds"):
+        assert a.extra[name] == b.extra[name], name
+
+
+def test_compression_killed_after_failure_began_resumes_to_the_same_record(tmp_path, monkeypatch):
+    """A 3 mm block crushed to failure (bonds break, new contacts form), killed two thirds of the way
+    (after bonds had broken), rerun: the same record, bit for bit, as the run never stopped."""
+    proto = CompressionProtocol(side_mm=3.0)
+    ref = run("matrix", test="compression", progress=False, vtk=False, protocol=proto, checkpoint=None)
+    n_records = len(ref.deflection_mm) - 1
+    assert ref.ucs_mpa is not None and ref.extra["n_broken_bonds"] > 0
+    first_break = min(b["time_s"] for b in ref.extra["broken_bonds"])
+    kill_at = int(0.67 * n_records)
+    assert kill_at * proto.record_every * ref.extra["dt_s"] > first_break     # killed after the damage began
+
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "0")           # a checkpoint at every record
+    restore = _kill_after(monkeypatch, kill_at)
+    out = tmp_path / "run"
+    with pytest.raises(Killed):
+        run("matrix", test="compression", progress=False, vtk=True, protocol=proto, out_dir=out)
+    ck = out / "checkpoint_compression.pkl"
+    assert ck.is_file() and not (out / "result.json").exists()
+    saved = pickle.loads(ck.read_bytes())
+    assert saved["sim"]["step"] == (kill_at - 1) * proto.record_every
+    assert int(np.sum(saved["sim"]["brk_step"] >= 0)) > 0
+    restore()
+
+    rec = run("matrix", test="compression", progress=False, vtk=True, protocol=proto, out_dir=out)
+    _same_record(rec, ref)
+    assert rec.extra["checkpoint"]["resumed_from_step"] == (kill_at - 1) * proto.record_every
+    assert not ck.exists()                                  # deleted once the record is written
+    assert (out / "result.json").is_file()
+    # the VTK series spans the whole run: frames from before the kill are kept in the .pvd
+    pvd = (out / "dem_compression_particles.pvd").read_text()
+    assert pvd.count("<DataSet") == len(list(out.glob("dem_compression_particles_*.vtp")))
+
+
+def test_bend_resumes_from_a_run_cache_checkpoint(tmp_path, monkeypatch):
+    """The calibration's path: a run cache. An elastic stretch of the coarse bar, killed, rerun."""
+    proto = BendProtocol(max_travel_mm=0.01)
+    ref = run("matrix", test="bend", progress=False, vtk=False, protocol=proto, checkpoint=None)
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "0")
+    restore = _kill_after(monkeypatch, 20)
+    with pytest.raises(Killed):
+        run("matrix", test="bend", progress=False, protocol=proto, cache_dir=tmp_path)
+    assert len(list(tmp_path.glob("bend-*.checkpoint.pkl"))) == 1
+    restore()
+    rec = run("matrix", test="bend", progress=False, protocol=proto, cache_dir=tmp_path)
+    _same_record(rec, ref)
+    assert rec.extra["checkpoint"]["resumed_from_step"] == 19 * proto.record_every
+    assert list(tmp_path.glob("*.checkpoint.pkl")) == []
+    assert len(list(tmp_path.glob("bend-*.json"))) == 1
+
+
+def test_a_checkpoint_of_another_run_is_ignored_with_a_warning(tmp_path, monkeypatch):
+    proto = BendProtocol(max_travel_mm=0.005)
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "0")
+    restore = _kill_after(monkeypatch, 10)
+    with pytest.raises(Killed):
+        run("matrix", test="bend", progress=False, vtk=False, protocol=proto, out_dir=tmp_path)
+    restore()
+    other = BendProtocol(max_travel_mm=0.004)          # another protocol: another key
+    with pytest.warns(UserWarning, match="belongs to another run"):
+        rec = run("matrix", test="bend", progress=False, vtk=False, protocol=other, out_dir=tmp_path)
+    assert rec.extra["checkpoint"]["resumed_from_step"] is None
+    (tmp_path / "checkpoint_bend.pkl").write_bytes(b"not a pickle")
+    with pytest.warns(UserWarning, match="unreadable"):
+        run("matrix", test="bend", progress=False, vtk=False, protocol=other, out_dir=tmp_path)
+
+
+def test_checkpoint_inputs_are_checked(monkeypatch):
+    with pytest.raises(ValueError, match="checkpoint = 3"):
+        run("matrix", test="bend", progress=False, checkpoint=3)
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "soon")
+    with pytest.raises(ValueError, match="DTRS_CHECKPOINT_S = 'soon'"):
+        C.default_every_s()
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "-1")
+    with pytest.raises(ValueError, match="DTRS_CHECKPOINT_S"):
+        C.default_every_s()
