@@ -145,8 +145,10 @@ def cmd_compare(args) -> int:
     from .crosscheck import crosscheck, format_crosscheck
 
     solvers = tuple(args.solver or ("dem", "fem"))
+    if args.packings < 1:
+        raise ValueError(f"--packings = {args.packings}: allowed an integer >= 1")
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
-                   workers=args.workers, progress=not args.quiet)
+                   workers=args.workers, progress=not args.quiet, seeds=tuple(range(args.packings)))
     g = None
     if args.grit:
         from .grit import grit_check
@@ -283,6 +285,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_cmp.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_cmp.add_argument("--out", metavar="DIR", default="out/compare", help="default: out/compare")
+    p_cmp.add_argument("--packings", type=int, default=1, metavar="N",
+                       help="run the DEM on N packings (seeds 0 .. N-1) and report means and their spread "
+                            "(default 1; one coarse packing is one draw: its matrix TRS scatters by about "
+                            "+-27 %% between packings); the FEM runs once")
     p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")

@@ -15,10 +15,12 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from cases import ResultRecord, atomic_write_text, get_layout
 from cases.measured import lookup, paper_lab, paper_pfc2d
 
-from .agreement import d_trs_pct, debond_jaccard, path_distance, stiffness_difference
+from .agreement import d_trs_pct, debond_jaccard, path_distance, relative_difference, stiffness_difference
 from .sweep import case_dir_name, sweep
 
 
@@ -34,6 +36,17 @@ class SolverSummary:
     peak_force_n: float | None
     debonded_grains: int
     wall_s: float | None
+    # over packings (the DEM with several seeds): the values above are means over ``seeds`` (D_TRS of the
+    # mean TRS against the mean sigma0, as a lab reports a batch), the lists hold each seed's run (None
+    # where it failed), the std are sample standard deviations (None with one seed)
+    seeds: list = field(default_factory=lambda: [0])
+    trs_per_seed: list = field(default_factory=list)
+    sigma0_per_seed: list = field(default_factory=list)
+    d_trs_per_seed: list = field(default_factory=list)
+    stiffness_per_seed: list = field(default_factory=list)
+    trs_std_mpa: float | None = None
+    sigma0_std_mpa: float | None = None
+    d_trs_std_pct: float | None = None
 
 
 @dataclass
@@ -70,48 +83,98 @@ def _paper_numbers(case: str) -> dict:
     return out
 
 
+#: solvers whose runs differ by seed (the DEM's packing); the others (the FEM's mesh is fixed) run once
+STOCHASTIC = ("dem",)
+
+
+def _mean(vals):
+    vals = [v for v in vals if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def _std(vals):
+    vals = [v for v in vals if v is not None]
+    return float(np.std(vals, ddof=1)) if len(vals) > 1 else None
+
+
 def crosscheck(case: str = "verify-30-40-c50", resolution: str = "coarse", out_root: str | Path = "out/crosscheck",
                solvers: tuple[str, ...] = ("dem", "fem"), workers: int | None = None, progress: bool = True,
-               processes: bool = True, run=None) -> CrossCheck:
-    """Run case and matrix with each solver, and set the results side by side."""
+               processes: bool = True, run=None, seeds: tuple[int, ...] = (0,)) -> CrossCheck:
+    """Run case and matrix with each solver, and set the results side by side.
+
+    ``seeds``: the DEM's packings (each solver in :data:`STOCHASTIC` runs every seed; its summary holds
+    the means, each seed's values and their spread); the FEM runs once. One coarse DEM packing is one
+    draw: the matrix bar's TRS scatters by about +-27 % between packings (docs/dem.md, Refinement)."""
+    seeds = tuple(seeds)
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds = {list(seeds)!r}: allowed one or more distinct integers >= 0")
     layout = get_layout(case)
     out_root = Path(out_root)
     cases = [case] if case == "matrix" else [case, "matrix"]  # the segment is the slow run: start it first
-    items = sweep(cases, list(solvers), out_root, resolution=resolution, workers=workers, progress=progress,
-                  processes=processes, run=run)
-    failures = {f"{it.solver}/{it.case}": it.error for it in items if it.status == "failed"}
-    records: dict[tuple[str, str], ResultRecord] = {}
+    per_solver = {s: (seeds if s in STOCHASTIC else (0,)) for s in solvers}
+    items = sweep(cases, list(solvers), out_root, resolution=resolution, seeds=per_solver, workers=workers,
+                  progress=progress, processes=processes, run=run)
+    failures = {}
+    for it in items:
+        if it.status == "failed":
+            failures[f"{it.solver}/{it.case}" + (f"/seed-{it.seed}" if len(per_solver[it.solver]) > 1 else "")] = it.error
+    records: dict[tuple[str, str, int], ResultRecord] = {}
     for it in items:
         if it.status != "failed":
-            records[(it.solver, it.case)] = ResultRecord.load(Path(it.out_dir) / "result.json")
+            records[(it.solver, it.case, it.seed)] = ResultRecord.load(Path(it.out_dir) / "result.json")
+
+    def e_app(k):
+        return layout.specimen.flexural_modulus_gpa(k) if k else None
+
     summaries = {}
     for s in solvers:
-        rec, mat = records.get((s, case)), records.get((s, "matrix"))
-        sigma0 = mat.trs_mpa if mat else None
-
-        def e_app(r):
-            return layout.specimen.flexural_modulus_gpa(r.stiffness_n_per_mm) if r and r.stiffness_n_per_mm else None
-
+        sds = per_solver[s]
+        recs = [records.get((s, case, sd)) for sd in sds]
+        mats = [records.get((s, "matrix", sd)) for sd in sds]
+        trs = [r.trs_mpa if r else None for r in recs]
+        sig0 = [m.trs_mpa if m else None for m in mats]
+        dts = [float(d_trs_pct(t, z)) if t is not None and z else None for t, z in zip(trs, sig0)]
+        stiff = [r.stiffness_n_per_mm if r else None for r in recs]
+        m_trs, m_sig0 = _mean(trs), _mean(sig0)
+        m_stiff = _mean(stiff)
+        first = next((r for r in recs if r is not None), None)
         summaries[s] = SolverSummary(
-            s, rec.trs_mpa if rec else None, sigma0,
-            float(d_trs_pct(rec.trs_mpa, sigma0)) if rec and sigma0 and rec.trs_mpa is not None else None,
-            rec.stiffness_n_per_mm if rec else None, e_app(rec), e_app(mat), rec.peak_force_n if rec else None,
-            len(rec.debonded_grains) if rec else 0, rec.wall_s if rec else None)
+            s, m_trs, m_sig0, float(d_trs_pct(m_trs, m_sig0)) if m_trs is not None and m_sig0 else None,
+            m_stiff, e_app(m_stiff), e_app(_mean([m.stiffness_n_per_mm if m else None for m in mats])),
+            _mean([r.peak_force_n if r else None for r in recs]),
+            len(first.debonded_grains) if first else 0, _mean([r.wall_s if r else None for r in recs]),
+            seeds=list(sds), trs_per_seed=trs, sigma0_per_seed=sig0, d_trs_per_seed=dts, stiffness_per_seed=stiff,
+            trs_std_mpa=_std(trs), sigma0_std_mpa=_std(sig0), d_trs_std_pct=_std(dts))
     result = CrossCheck(layout.label, resolution, summaries, paper=_paper_numbers(case), failures=failures)
-    a, b = records.get(("dem", case)), records.get(("fem", case))
-    if a is not None and b is not None:
-        if a.stiffness_n_per_mm and b.stiffness_n_per_mm:
-            result.stiffness_dem_vs_fem = stiffness_difference(a, b)
-        if a.trs_mpa and b.trs_mpa:
-            result.trs_dem_vs_fem = (a.trs_mpa - b.trs_mpa) / b.trs_mpa
-        if a.crack_path_mm and b.crack_path_mm:
-            d = path_distance(a.crack_path_mm, b.crack_path_mm)
-            result.crack_path_mean_mm, result.crack_path_hausdorff_mm = d.mean_mm, d.hausdorff_mm
-        result.debond_jaccard = debond_jaccard(a.debonded_grains, b.debonded_grains)
+    b = records.get(("fem", case, 0))
+    dem = [records.get(("dem", case, sd)) for sd in per_solver.get("dem", ())]
+    dem = [a for a in dem if a is not None]
+    if dem and b is not None:
+        sd_dem, sd_fem = summaries["dem"], summaries["fem"]
+        with_k = [a for a in dem if a.stiffness_n_per_mm]
+        if with_k and b.stiffness_n_per_mm:
+            for a in with_k:
+                stiffness_difference(a, b)          # raises unless both use the same deflection definition
+            result.stiffness_dem_vs_fem = relative_difference(_mean([a.stiffness_n_per_mm for a in with_k]),
+                                                              b.stiffness_n_per_mm)
+        if sd_dem.trs_mpa and sd_fem.trs_mpa:
+            result.trs_dem_vs_fem = (sd_dem.trs_mpa - sd_fem.trs_mpa) / sd_fem.trs_mpa
+        # crack paths and debonded grains: each DEM packing against the FEM, averaged
+        dists = [path_distance(a.crack_path_mm, b.crack_path_mm) for a in dem if a.crack_path_mm and b.crack_path_mm]
+        if dists:
+            result.crack_path_mean_mm = float(np.mean([d.mean_mm for d in dists]))
+            result.crack_path_hausdorff_mm = float(np.mean([d.hausdorff_mm for d in dists]))
+        result.debond_jaccard = float(np.mean([debond_jaccard(a.debonded_grains, b.debonded_grains) for a in dem]))
     report_dir = out_root / case_dir_name(case)
     atomic_write_text(report_dir / "crosscheck.json", json.dumps(result.to_dict(), indent=1))
     if records:
-        plot_crosscheck(layout, {s: records.get((s, case)) for s in solvers}, report_dir / "crosscheck.png")
+        curves = {}
+        for s in solvers:
+            for sd in per_solver[s]:
+                rec = records.get((s, case, sd))
+                if rec is not None:
+                    curves[s if len(per_solver[s]) == 1 else f"{s} seed {sd}"] = rec
+        plot_crosscheck(layout, curves, report_dir / "crosscheck.png")
     return result
 
 
@@ -129,7 +192,9 @@ def plot_crosscheck(layout, records: dict, path: Path) -> Path:
     for s, rec in records.items():
         if rec is None or not rec.force_n:
             continue
-        ax_f.plot(rec.deflection_mm, rec.force_n, color=colours.get(s), label=f"{s}: TRS {rec.trs_mpa:.0f} MPa")
+        trs = "no failure" if rec.trs_mpa is None else f"TRS {rec.trs_mpa:.0f} MPa"
+        ax_f.plot(rec.deflection_mm, rec.force_n, color=colours.get(s.split()[0]), label=f"{s}: {trs}",
+                  alpha=1.0 if s in colours else 0.6)
     ax_f.set_xlabel("loading-pin travel (mm)")
     ax_f.set_ylabel(f"force (N, {layout.specimen.thickness_mm:g} mm wide bar)")
     ax_f.legend()
@@ -138,7 +203,8 @@ def plot_crosscheck(layout, records: dict, path: Path) -> Path:
     for s, rec in records.items():
         if rec is not None and rec.crack_path_mm:
             p = list(zip(*rec.crack_path_mm))
-            ax_l.plot(p[0], p[1], "-", color=colours.get(s), lw=2, label=f"{s} crack")
+            ax_l.plot(p[0], p[1], "-", color=colours.get(s.split()[0]), lw=2, label=f"{s} crack",
+                      alpha=1.0 if s in colours else 0.6)
     ax_l.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -151,13 +217,19 @@ def format_crosscheck(c: CrossCheck) -> str:
     def f(v, spec=".1f"):
         return "-" if v is None else format(v, spec)
 
-    lines = [f"cross-check of {c.case} ({c.resolution})", "",
+    packs = ", ".join(f"{s} on {len(v.seeds)} packings (seeds {', '.join(map(str, v.seeds))}): means"
+                      for s, v in c.solvers.items() if len(v.seeds) > 1)
+    lines = [f"cross-check of {c.case} ({c.resolution})" + (f"; {packs}" if packs else ""), "",
              f"{'':24s}" + "".join(f"{s:>12s}" for s in c.solvers) + f"{'lab':>12s}{'PFC2D':>12s}"]
     rows = (("TRS (MPa)", "trs_mpa", "trs_mpa"), ("sigma0 matrix (MPa)", "sigma0_mpa", "sigma0_mpa"),
             ("D_TRS (%)", "d_trs_pct", "d_trs_pct"))
+    multi = any(len(v.seeds) > 1 for v in c.solvers.values())
     for label, attr, key in rows:
         lines.append(f"{label:24s}" + "".join(f"{f(getattr(v, attr)):>12s}" for v in c.solvers.values())
                      + f"{f(c.paper.get('lab_' + key)):>12s}{f(c.paper.get('pfc2d_' + key)):>12s}")
+        if multi:
+            std = {"trs_mpa": "trs_std_mpa", "sigma0_mpa": "sigma0_std_mpa", "d_trs_pct": "d_trs_std_pct"}[attr]
+            lines.append(f"{'  std over packings':24s}" + "".join(f"{f(getattr(v, std)):>12s}" for v in c.solvers.values()))
     lines.append(f"{'stiffness (N/mm)':24s}" + "".join(f"{f(v.stiffness_n_per_mm, '.0f'):>12s}"
                                                        for v in c.solvers.values()))
     lines.append(f"{'apparent E (GPa) *':24s}" + "".join(f"{f(v.e_app_gpa):>12s}" for v in c.solvers.values())

@@ -62,11 +62,14 @@ def _task(solver, case, test, resolution, seed, params, out_dir, force, run=None
 
 
 def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str = "bend",
-          resolution: str = "coarse", seeds: tuple[int, ...] = (0,), params: dict | None = None,
+          resolution: str = "coarse", seeds: tuple[int, ...] | dict = (0,), params: dict | None = None,
           workers: int | None = None, scheduler: str | None = None, force: bool = False,
           progress: bool = True, processes: bool = True, run=None) -> list[SweepItem]:
     """Run every (solver, case, seed) on dask.distributed; returns one SweepItem each.
 
+    ``seeds``: the seeds of every solver, or a dict solver -> its seeds (the cross-check runs the DEM
+    on several packings and the deterministic FEM once); a solver with more than one seed writes to
+    ``seed-N`` subfolders.
     ``params`` maps a solver name to its parameter file (None: the shipped default).
     ``processes=False`` runs the local workers as threads; ``run`` replaces
     :func:`compare.runner.run_case` (same signature), for tests of the scheduling.
@@ -74,8 +77,19 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
     from dask.distributed import Client, LocalCluster, as_completed
 
     cases = expand_cases(cases)
-    for seed in seeds:
-        check_run_args(test, resolution, seed)
+    if isinstance(seeds, dict):
+        missing = [sv for sv in solvers if sv not in seeds]
+        if missing:
+            raise ValueError(f"seeds: no seeds given for solver(s) {missing}; allowed a dict with every solver "
+                             f"of {list(solvers)}, or one tuple for all")
+        per_solver = {sv: tuple(seeds[sv]) for sv in solvers}
+    else:
+        per_solver = {sv: tuple(seeds) for sv in solvers}
+    for sv, sds in per_solver.items():
+        if not sds:
+            raise ValueError(f"seeds of {sv}: empty; allowed one or more integers")
+        for seed in sds:
+            check_run_args(test, resolution, seed)
     if run is None:
         for solver in solvers:
             solver_api(solver)  # fail now on an unknown or broken solver, not in a worker
@@ -84,9 +98,9 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
     jobs = []
     for solver in solvers:
         for case in cases:
-            for seed in seeds:
+            for seed in per_solver[solver]:
                 d = out_root / solver / case_dir_name(case)
-                if len(seeds) > 1:
+                if len(per_solver[solver]) > 1:
                     d = d / f"seed-{seed}"
                 jobs.append((solver, case, test, resolution, seed, params.get(solver), d, force))
     cluster = None

@@ -51,6 +51,7 @@ def test_show_text(capsys):
     (["cases", "show", "random:count=3,sise_um=5"], "unknown key 'sise_um'"),
     (["cases", "show", "random:conc_pct=300,size_um=550"], "placed"),
     (["measured", "/no/such.csv"], "no such file"),
+    (["compare", "--packings", "0"], "--packings = 0: allowed an integer >= 1"),
 ])
 def test_bad_input_exits_nonzero_with_a_message(capsys, argv, fragment):
     code, out, err = run(capsys, *argv)

@@ -56,3 +56,44 @@ def test_crosscheck_keeps_failures(tmp_path):
     assert "fem/conc-25" in c.failures and "did not converge" in c.failures["fem/conc-25"]
     assert c.solvers["fem"].trs_mpa is None and c.solvers["dem"].trs_mpa is not None
     assert c.stiffness_dem_vs_fem is None
+
+
+def test_crosscheck_over_packings_means_the_dem_and_runs_the_fem_once(tmp_path):
+    """The DEM on three packings whose matrix strength differs by seed (900 / 1000 / 1100 MPa, planted):
+    the summary holds their means, each seed's values and the spread; the FEM (deterministic) runs once."""
+    def seeded(case, solver, **kw):
+        rec, reused = fake_run(case, solver, **kw)
+        if solver == "dem":
+            rec.trs_mpa += 100.0 * (kw["seed"] - 1)
+            rec.stiffness_n_per_mm += 100.0 * kw["seed"]
+            rec.save(kw["out_dir"] / "result.json")
+        return rec, reused
+
+    c = crosscheck("dist-D1", out_root=tmp_path, workers=2, processes=False, run=seeded, progress=False,
+                   seeds=(0, 1, 2))
+    l_total = get_layout("dist-D1").l_total_mm
+    fem_runs = sorted(p.relative_to(tmp_path / "fem").as_posix() for p in (tmp_path / "fem").rglob("result.json"))
+    assert fem_runs == ["dist-D1/result.json", "matrix/result.json"]
+    assert len(list((tmp_path / "dem").rglob("result.json"))) == 6
+    dem = c.solvers["dem"]
+    assert dem.seeds == [0, 1, 2] and c.solvers["fem"].seeds == [0]
+    assert dem.sigma0_per_seed == pytest.approx([900.0, 1000.0, 1100.0])
+    assert dem.trs_per_seed == pytest.approx([900.0 - l_total, 1000.0 - l_total, 1100.0 - l_total])
+    assert dem.trs_mpa == pytest.approx(1000.0 - l_total) and dem.sigma0_mpa == pytest.approx(1000.0)
+    assert dem.trs_std_mpa == pytest.approx(100.0) and dem.sigma0_std_mpa == pytest.approx(100.0)
+    assert dem.d_trs_pct == pytest.approx(l_total / 1000.0 * 100)          # of the means
+    assert dem.d_trs_per_seed == pytest.approx([l_total / z * 100 for z in (900.0, 1000.0, 1100.0)])
+    assert dem.stiffness_n_per_mm == pytest.approx(5600.0)
+    assert c.stiffness_dem_vs_fem == pytest.approx(0.12)
+    assert c.solvers["fem"].trs_std_mpa is None
+    assert (tmp_path / "dem" / "dist-D1" / "seed-2" / "result.json").is_file()
+    assert (tmp_path / "fem" / "dist-D1" / "result.json").is_file()
+    text = format_crosscheck(c)
+    assert "std over packings" in text and "3 packings" in text and "100.0" in text
+
+
+def test_crosscheck_rejects_bad_seeds(tmp_path):
+    with pytest.raises(ValueError, match="seeds"):
+        crosscheck("dist-D1", out_root=tmp_path, run=fake_run, progress=False, seeds=())
+    with pytest.raises(ValueError, match="seeds"):
+        crosscheck("dist-D1", out_root=tmp_path, run=fake_run, progress=False, seeds=(1, 1))
