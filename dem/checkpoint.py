@@ -123,3 +123,24 @@ class Checkpoint:
         """What the record's ``extra`` says about checkpointing."""
         return {"resumed_from_step": self.resumed_step, "wall_before_resume_s": self.wall_before_s,
                 "checkpoints_written": self.saved}
+
+
+def resume(checkpoint: Checkpoint | None, sim, frame, names: tuple[str, ...]):
+    """What a driver calls before its loop: None (no checkpoint, or none of this run), or the saved values
+    of its loop variables ``names`` in that order, with ``sim`` restored in place and the VTK series'
+    frames so far put back into ``frame``."""
+    if checkpoint is None:
+        return None
+    saved = checkpoint.restore(sim)
+    if saved is None:
+        return None
+    if frame is not None:
+        frame.frames = list(saved.get("vtk_frames", []))
+    return tuple(saved[k] for k in names)
+
+
+def tick(checkpoint: Checkpoint | None, sim, frame, **state) -> None:
+    """What a driver calls at the end of each record: save ``state`` (its loop variables) and ``sim`` when
+    the checkpoint is due."""
+    if checkpoint is not None:
+        checkpoint.tick(sim, {**state, "vtk_frames": list(frame.frames) if frame is not None else []})

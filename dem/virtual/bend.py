@@ -53,6 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checkpoint import resume, tick
 from .common import MM, broken_bond_table, crack_path_mm, debonded_grains, initial_slope
 
 
@@ -132,12 +133,10 @@ def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool =
     matrix_bonds = np.nonzero(sim.bfam == 0)[0]
     t_below = None           # time the force fell below drop_fraction x peak (None: it is above)
     t_slow = d_slow = None   # time and pin travel when the first matrix bond broke (start of the slow phase)
-    saved = checkpoint.restore(sim) if checkpoint is not None else None
+    saved = resume(checkpoint, sim, frame, ("travel", "force", "gauge", "peak", "t", "t_below", "t_slow", "d_slow",
+                                            "next_frame"))
     if saved is not None:    # the walls, groups and y_pin0 above are the same on a restored run
-        (travel, force, gauge, peak, t, t_below, t_slow, d_slow, next_frame) = (
-            saved[k] for k in ("travel", "force", "gauge", "peak", "t", "t_below", "t_slow", "d_slow", "next_frame"))
-        if frame is not None:
-            frame.frames = list(saved.get("vtk_frames", []))
+        travel, force, gauge, peak, t, t_below, t_slow, d_slow, next_frame = saved
     while True:
         tm = t + 0.5 * p.record_every * sim.dt
         vel = p.velocity_m_s * min(1.0, tm / p.ramp_s)
@@ -177,10 +176,8 @@ def run_bend(sim, layout, protocol: BendProtocol | None = None, progress: bool =
             t_below = None
         if d >= max_travel:
             break
-        if checkpoint is not None:
-            checkpoint.tick(sim, {"travel": travel, "force": force, "gauge": gauge, "peak": peak, "t": t,
-                                  "t_below": t_below, "t_slow": t_slow, "d_slow": d_slow, "next_frame": next_frame,
-                                  "vtk_frames": list(frame.frames) if frame is not None else []})
+        tick(checkpoint, sim, frame, travel=travel, force=force, gauge=gauge, peak=peak, t=t, t_below=t_below,
+             t_slow=t_slow, d_slow=d_slow, next_frame=next_frame)
     if bar is not None:
         bar.close()
     if frame is not None:

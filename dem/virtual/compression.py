@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checkpoint import resume, tick
 from .common import MM, broken_bond_table, initial_slope
 
 
@@ -57,12 +58,9 @@ def run_compression(sim, protocol: CompressionProtocol | None = None, progress: 
     y0 = sim.wgeo[k_top, 1]
     frame_every = max(1, int(p.max_strain * height / p.velocity_m_s / sim.dt / 40))
     next_frame = 0
-    saved = checkpoint.restore(sim) if checkpoint is not None else None
+    saved = resume(checkpoint, sim, frame, ("strain", "stress", "lateral", "peak", "t", "next_frame"))
     if saved is not None:
-        strain, stress, lateral, peak, t, next_frame = (saved[k] for k in ("strain", "stress", "lateral", "peak", "t",
-                                                                            "next_frame"))
-        if frame is not None:
-            frame.frames = list(saved.get("vtk_frames", []))
+        strain, stress, lateral, peak, t, next_frame = saved
     while True:
         vel = p.velocity_m_s * min(1.0, (t + 0.5 * p.record_every * sim.dt) / p.ramp_s)
         sim.set_wall_velocity(k_top, (0.0, -vel))
@@ -88,10 +86,8 @@ def run_compression(sim, protocol: CompressionProtocol | None = None, progress: 
             break
         if e_ax >= p.max_strain:
             break
-        if checkpoint is not None:
-            checkpoint.tick(sim, {"strain": strain, "stress": stress, "lateral": lateral, "peak": peak, "t": t,
-                                  "next_frame": next_frame,
-                                  "vtk_frames": list(frame.frames) if frame is not None else []})
+        tick(checkpoint, sim, frame, strain=strain, stress=stress, lateral=lateral, peak=peak, t=t,
+             next_frame=next_frame)
     if bar is not None:
         bar.close()
     strain, stress, lateral = map(np.array, (strain, stress, lateral))

@@ -53,6 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checkpoint import resume, tick
 from .common import MM, broken_bond_table
 
 
@@ -151,12 +152,9 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=p.max_travel_mm, desc="dem grit shear", unit="mm", leave=False)
-    saved = checkpoint.restore(sim) if checkpoint is not None else None
+    saved = resume(checkpoint, sim, frame, ("travel", "force", "peak", "rule", "t", "next_frame"))
     if saved is not None:
-        travel, force, peak, rule, t, next_frame = (saved[k] for k in ("travel", "force", "peak", "rule", "t",
-                                                                        "next_frame"))
-        if frame is not None:
-            frame.frames = list(saved.get("vtk_frames", []))
+        travel, force, peak, rule, t, next_frame = saved
     while True:
         vel = p.velocity_m_s * min(1.0, (t + 0.5 * p.record_every * sim.dt) / p.ramp_s)
         sim.set_wall_velocity(k, (vel, 0.0))
@@ -179,10 +177,7 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
         critical = rule.critical
         if (critical is not None and fx < p.stop_fraction * peak) or d >= p.max_travel_mm * MM:
             break
-        if checkpoint is not None:
-            checkpoint.tick(sim, {"travel": travel, "force": force, "peak": peak, "rule": rule, "t": t,
-                                  "next_frame": next_frame,
-                                  "vtk_frames": list(frame.frames) if frame is not None else []})
+        tick(checkpoint, sim, frame, travel=travel, force=force, peak=peak, rule=rule, t=t, next_frame=next_frame)
     if bar is not None:
         bar.close()
     f3d = np.array(force) * MM * spec.thickness_mm

@@ -116,3 +116,21 @@ def test_checkpoint_inputs_are_checked(monkeypatch):
     monkeypatch.setenv("DTRS_CHECKPOINT_S", "-1")
     with pytest.raises(ValueError, match="DTRS_CHECKPOINT_S"):
         C.default_every_s()
+
+
+def test_grit_shear_killed_after_the_first_drop_resumes_to_the_same_record(tmp_path, monkeypatch):
+    """The grit-shear driver carries its first-drop rule across the restart: killed after the rule has
+    seen boundary damage, the resumed run finds the same critical force."""
+    ref = run("grit-h230", test="grit_shear", progress=False, vtk=False, checkpoint=None)
+    n_records = len(ref.deflection_mm) - 1
+    kill_at = int(0.8 * n_records)
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "0")
+    restore = _kill_after(monkeypatch, kill_at)
+    with pytest.raises(Killed):
+        run("grit-h230", test="grit_shear", progress=False, vtk=False, out_dir=tmp_path)
+    saved = pickle.loads((tmp_path / "checkpoint_grit_shear.pkl").read_bytes())
+    assert saved["driver"]["rule"].running > 0
+    restore()
+    rec = run("grit-h230", test="grit_shear", progress=False, vtk=False, out_dir=tmp_path)
+    _same_record(rec, ref)
+    assert rec.critical_force_n == ref.critical_force_n and rec.extra["critical_by"] == ref.extra["critical_by"]
