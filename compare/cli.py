@@ -141,14 +141,20 @@ def cmd_sweep(args) -> int:
     return 1 if any(it.status == "failed" for it in items) else 0
 
 
+#: DEM packings of ``dtrs compare`` by level: at coarse the bar's TRS scatters by +-27 % between packings
+#: (docs/dem.md, Refinement), at default its modulus by 1.9 % (a default bend takes 10-17 min)
+DEFAULT_PACKINGS = {"coarse": 3}
+
+
 def cmd_compare(args) -> int:
     from .crosscheck import crosscheck, format_crosscheck
 
     solvers = tuple(args.solver or ("dem", "fem"))
-    if args.packings < 1:
-        raise ValueError(f"--packings = {args.packings}: allowed an integer >= 1")
+    packings = args.packings if args.packings is not None else DEFAULT_PACKINGS.get(args.resolution, 1)
+    if packings < 1:
+        raise ValueError(f"--packings = {packings}: allowed an integer >= 1")
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
-                   workers=args.workers, progress=not args.quiet, seeds=tuple(range(args.packings)))
+                   workers=args.workers, progress=not args.quiet, seeds=tuple(range(packings)))
     g = None
     if args.grit:
         from .grit import grit_check
@@ -285,10 +291,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_cmp.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_cmp.add_argument("--out", metavar="DIR", default="out/compare", help="default: out/compare")
-    p_cmp.add_argument("--packings", type=int, default=1, metavar="N",
-                       help="run the DEM on N packings (seeds 0 .. N-1) and report means and their spread "
-                            "(default 1; one coarse packing is one draw: its matrix TRS scatters by about "
-                            "+-27 %% between packings); the FEM runs once")
+    p_cmp.add_argument("--packings", type=int, default=None, metavar="N",
+                       help="run the DEM on N packings (seeds 0 .. N-1) and report means and their spread; "
+                            "the FEM runs once. Default 3 at coarse (one coarse packing is one draw: the "
+                            "matrix bar's TRS scatters by about +-27 %% between packings), 1 at the finer levels")
     p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
