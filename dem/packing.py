@@ -28,11 +28,12 @@ from numba import njit
 # (4,604 discs) and 7,036 at default (18,415), but not in 8,000 at fine (73,660 discs; the largest overlap
 # still 0.040 r_min, falling ~25 % per 2,000 sweeps), which then stepped down to a looser 0.81 (porosity
 # 0.190 against 0.181, coordination 4.23 against 4.32): a softer bar, not a finer one (docs/dem.md,
-# Packing). Hence 40,000 at fine; coarse and default keep 8,000, the packings their shipped calibrations
-# were made on.
+# Packing). Hence 40,000 at fine. At coarse the bar's seeds 1 and 2 need 22,518 and 11,581 sweeps (seed 0:
+# 5,703) and several grit boxes more than 8,000 too, so the multi-packing fit (dtrs calibrate dem --packings 3)
+# runs on 40,000 there as well; default keeps 8,000, the packings its shipped calibration was made on.
 DEFAULT_MAX_SWEEPS = 8000
 RESOLUTIONS = {
-    "coarse": dict(mean_radius_mm=0.10, radius_ratio=1.66, max_sweeps=DEFAULT_MAX_SWEEPS),
+    "coarse": dict(mean_radius_mm=0.10, radius_ratio=1.66, max_sweeps=40000),
     "default": dict(mean_radius_mm=0.05, radius_ratio=1.66, max_sweeps=DEFAULT_MAX_SWEEPS),
     "fine": dict(mean_radius_mm=0.025, radius_ratio=1.66, max_sweeps=40000),
 }
