@@ -12,11 +12,12 @@ from dem.virtual.bend import BendProtocol
 def test_bend_peak_moves_less_than_2_percent_when_velocity_halves():
     """Matrix bar, shipped coarse parameters, the code's bend protocol at v (0.25 m/s) and v / 2.
 
-    Measured with the spectral timestep and the coarse calibration of 2026-12-14 03:44 UTC: peak 12689 N
-    at 0.25 m/s, 12500 N at 0.125 m/s, 1.5 % (under the PFC rule and the 02:06 file: 12653 / 12490 N,
-    1.3 %; at the earlier 0.5 m/s the peak was chaotic: a 0.1 nm perturbation of the discs moved it
-    3 %, and 0.5 against 0.25 m/s was 4.9-7.0 %; docs/dem.md, Loading rate). The runs are
-    deterministic; the bound is the issue's 2 %."""
+    Measured with the spectral timestep and the three-packing coarse calibration of 2026-12-14 09:15 UTC:
+    peak 9409 N at 0.25 m/s, 9232 N at 0.125 m/s, 1.9 % (a narrow pass; with the one-packing coarse file of
+    03:44, 12689 / 12500 N, 1.5 %; under the PFC rule and the 02:06 file: 12653 / 12490 N, 1.3 %; at the
+    earlier 0.5 m/s the peak was chaotic: a 0.1 nm perturbation of the discs moved it 3 %, and 0.5
+    against 0.25 m/s was 4.9-7.0 %; docs/dem.md, Loading rate). The runs are deterministic; the bound is
+    the issue's 2 %."""
     v = BendProtocol().velocity_m_s
     a = run("matrix", progress=False, vtk=False)
     b = run("matrix", progress=False, vtk=False, protocol=BendProtocol(velocity_m_s=v / 2))
@@ -63,8 +64,9 @@ def test_compression_gives_ucs_e_nu():
 def test_compression_ucs_moves_less_than_2_percent_when_platen_speed_halves():
     """Matrix block, shipped coarse parameters, the code's platen speed (0.5 m/s) and half of it.
 
-    Measured 2026-12-14 (coarse level of 03:44): UCS 3103.2 / 3087.5 MPa (0.5 %), E 27.857 / 27.854 GPa;
-    at default 1878.2 / 1879.5 MPa (docs/dem.md, Loading rate). The bound is the issue's 2 %."""
+    Measured 2026-12-14 (coarse level of 09:15): UCS 2447.3 / 2440.0 MPa (0.3 %), E 24.786 / 24.784 GPa
+    (coarse level of 03:44: 3103.2 / 3087.5 MPa, 0.5 %); at default 1878.2 / 1879.5 MPa (docs/dem.md,
+    Loading rate). The bound is the issue's 2 %."""
     from dem.virtual.compression import CompressionProtocol
     v = CompressionProtocol().velocity_m_s
     a = run("matrix", test="compression", progress=False, vtk=False)
