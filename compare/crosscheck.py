@@ -189,12 +189,18 @@ def plot_crosscheck(layout, records: dict, path: Path) -> Path:
 
     fig, (ax_f, ax_l) = plt.subplots(2, 1, figsize=(10, 9), gridspec_kw=dict(height_ratios=[1, 1.2]))
     colours = {"dem": "tab:red", "fem": "tab:blue"}
+    dashes = ("-", "--", ":", "-.")
+
+    def style(s):
+        """Colour by solver; one line style per seed of a solver run on several ("dem seed 1")."""
+        name, _, seed = s.partition(" seed ")
+        return dict(color=colours.get(name), linestyle=dashes[int(seed) % len(dashes)] if seed else "-")
+
     for s, rec in records.items():
         if rec is None or not rec.force_n:
             continue
         trs = "no failure" if rec.trs_mpa is None else f"TRS {rec.trs_mpa:.0f} MPa"
-        ax_f.plot(rec.deflection_mm, rec.force_n, color=colours.get(s.split()[0]), label=f"{s}: {trs}",
-                  alpha=1.0 if s in colours else 0.6)
+        ax_f.plot(rec.deflection_mm, rec.force_n, label=f"{s}: {trs}", lw=1.2, **style(s))
     ax_f.set_xlabel("loading-pin travel (mm)")
     ax_f.set_ylabel(f"force (N, {layout.specimen.thickness_mm:g} mm wide bar)")
     ax_f.legend()
@@ -203,8 +209,7 @@ def plot_crosscheck(layout, records: dict, path: Path) -> Path:
     for s, rec in records.items():
         if rec is not None and rec.crack_path_mm:
             p = list(zip(*rec.crack_path_mm))
-            ax_l.plot(p[0], p[1], "-", color=colours.get(s.split()[0]), lw=2, label=f"{s} crack",
-                      alpha=1.0 if s in colours else 0.6)
+            ax_l.plot(p[0], p[1], lw=2, label=f"{s} crack", **style(s))
     ax_l.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
