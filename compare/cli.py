@@ -198,7 +198,7 @@ def cmd_calibrate(args) -> int:
         extra = {"start_from": args.start_from, "cache": not args.no_cache,
                  "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs,
                  "packings": args.packings}
-    elif args.start_from is not None or args.no_cache or args.diamond_only or args.fit_ucs or args.packings != 1:
+    elif args.start_from is not None or args.no_cache or args.diamond_only or args.fit_ucs or args.packings is not None:
         raise ValueError(f"--start-from / --no-cache / --diamond-only / --fit-ucs / --packings: DEM calibration options; "
                          f"solver = {args.solver!r} "
                          f"does not take them (allowed with 'dem')")
@@ -330,8 +330,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="dem: fit the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off: UCS reported)")
     p_cal.add_argument("--no-cache", action="store_true",
                        help="dem: do not keep finished runs (by default a rerun resumes from them)")
-    p_cal.add_argument("--packings", type=int, default=1, metavar="N",
-                       help="dem: fit the matrix bar's E and TRS on the mean over N packings (default 1)")
+    p_cal.add_argument("--packings", type=int, default=None, metavar="N",
+                       help="dem: fit the matrix bar's E and TRS on the mean over N packings (default: as the "
+                            "shipped file, 3 at coarse, 1 at default and fine)")
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
     p_cal.set_defaults(func=cmd_calibrate)

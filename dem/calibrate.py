@@ -506,9 +506,15 @@ def _existing(out_path) -> dict | None:
     return doc
 
 
+#: packings the matrix bar's E and TRS are fitted on, by level, when ``packings`` is not given (what the
+#: shipped file used): at coarse the bar's TRS scatters by +-27 % between packings and seed 0 is the
+#: weakest of three (docs/dem.md, Refinement); at default the bending reading scatters by 1.9 %
+DEFAULT_PACKINGS = {"coarse": 3, "default": 1, "fine": 1}
+
+
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
               structure: str = "pb_only", start_from: str | None = None, cache_dir="default",
-              only: str | None = None, fit_ucs: bool = False, packings: int = 1) -> dict:
+              only: str | None = None, fit_ucs: bool = False, packings: int | None = None) -> dict:
     """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
 
     If out_path already holds a file this calibration wrote, its levels not in ``resolutions`` are kept
@@ -517,7 +523,8 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     file to start from instead of Table 4 (e.g. "coarse" when calibrating "default"). cache_dir: the
     run cache that makes a rerun resume ("default": :func:`default_cache_dir`; None: no cache).
     only="diamond": run just the diamond step (Table 2) on levels the file already holds, keeping
-    everything else of them."""
+    everything else of them. packings: the matrix fit's packings at every level calibrated (None: each
+    level's :data:`DEFAULT_PACKINGS`)."""
     for lvl in resolutions:
         if lvl not in P.LEVELS:
             raise ValueError(f"resolutions: {lvl!r} unknown; allowed {list(P.LEVELS)}")
@@ -525,7 +532,9 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
         raise ValueError(f"structure = {structure!r}: allowed {list(STRUCTURES)}")
     if only not in (None, "diamond"):
         raise ValueError(f"only = {only!r}: allowed None (every step) or 'diamond'")
-    _check_packings(packings)
+    if packings is not None:
+        _check_packings(packings)
+    per_level = {lvl: packings if packings is not None else DEFAULT_PACKINGS[lvl] for lvl in resolutions}
     old = _existing(out_path)
     if only == "diamond":
         missing = [lvl for lvl in resolutions if old is None or lvl not in old["levels"]]
@@ -554,7 +563,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             levels[lvl], history[lvl] = calibrate_level(
                 lvl, seed=seed, progress=progress, log=log, structure=structure, start=start,
                 start_label=f"level {start_from!r} of {out_path}" if start is not None else "Table 4",
-                fit_ucs=fit_ucs, packings=packings)
+                fit_ucs=fit_ucs, packings=per_level[lvl])
             dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
     finally:
         _CACHE["dir"] = None
@@ -573,7 +582,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     provenance = {
         "written_by": "dem.calibrate.calibrate", "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "level_dates_utc": dates, "run_cache": None if run_cache is None else str(run_cache),
-        "seed": seed, "matrix_packings": packings, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
+        "seed": seed, "matrix_packings": per_level, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
         "uncalibrated": {f"{lvl}.diamond": "Table 4 starting values; grains are rigid clumps in the default grain "
                                            "model" for lvl in levels if "diamond" not in (history.get(lvl) or {})},
         "verification_targets": VERIFY, "grit_seeds": list(GRIT_SEEDS),

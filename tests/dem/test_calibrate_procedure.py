@@ -101,3 +101,20 @@ def test_packings_fit_the_mean_over_packings_not_one_packing(monkeypatch):
     assert h3["result"]["trs_mpa"] == pytest.approx(C.TARGETS["trs_mpa"], rel=0.02)
     with pytest.raises(ValueError, match="packings = 0"):
         C.calibrate_level("coarse", log=lambda *a: None, packings=0)
+
+
+def test_calibrate_uses_each_levels_default_packings(monkeypatch, tmp_path):
+    """Without --packings each level takes DEFAULT_PACKINGS (what the shipped file used): three at coarse."""
+    seen = {}
+
+    def fake_level(lvl, **kw):
+        seen[lvl] = kw["packings"]
+        return C.start_level("pb_only"), {"matrix_seeds": list(range(kw["packings"]))}
+
+    monkeypatch.setattr(C, "calibrate_level", fake_level)
+    doc = C.calibrate(tmp_path / "p.json", resolutions=("coarse", "default"), log=lambda *a: None, cache_dir=None)
+    assert seen == {"coarse": C.DEFAULT_PACKINGS["coarse"], "default": C.DEFAULT_PACKINGS["default"]}
+    assert C.DEFAULT_PACKINGS["coarse"] == 3
+    assert doc["provenance"]["matrix_packings"] == seen
+    C.calibrate(tmp_path / "q.json", resolutions=("coarse",), log=lambda *a: None, cache_dir=None, packings=2)
+    assert seen["coarse"] == 2
