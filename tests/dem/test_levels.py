@@ -1,4 +1,5 @@
 """dem.levels: the drift and refinement tables read from a parameter file's own history."""
+import pytest
 
 import copy
 import json
@@ -47,3 +48,10 @@ def test_grit_table_lists_every_run_and_the_means():
     text = grit_table(doc, "coarse")
     assert "| 230 um | 0 | 10.0 d | 40.0 d | 25.0 | 15.0 | 20-21 |" in text
     assert "**25.0**" in text and "280 um" not in text
+
+
+def test_packing_standard_error_is_over_packing_means():
+    """Three packings with means 40 / 60 / 80 N: std 20, standard error 20 / sqrt(3); one packing: none."""
+    from dem.levels import packing_standard_error
+    assert packing_standard_error([40.0, 60.0, 80.0]) == pytest.approx(20.0 / 3**0.5)
+    assert packing_standard_error([50.0]) is None
