@@ -1,8 +1,8 @@
 """dem.levels: the drift and refinement tables read from a parameter file's own history."""
-import pytest
-
 import copy
 import json
+
+import pytest
 
 from dem import params as P
 from dem.levels import main, report
