@@ -71,8 +71,17 @@ DIAMOND_TARGETS = {"e_gpa": 940.0, "nu": 0.095, "ucs_mpa": 4853.0}
 DIAMOND_BOX_MM = 3.0
 VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment_trs_paper_pfc2d_mpa": 743.0,
           "grit_h280_paper_pfc2d_n": 68.0}
-#: packings (seeds) the grit-shear mean runs over, each at the six orientations
-GRIT_SEEDS = (0, 1, 2)
+#: packings (seeds) the grit-shear mean runs over, each at the six orientations, by level. The packing is
+#: the independent draw: at coarse the packings' means scatter with a std of 14 N (12 packings, 2026-12-14),
+#: so three give a standard error of 8 N (11 % of the 70.5 N target) and twelve 4 N (docs/dem.md, Grit
+#: shear); a default grit run costs about 4 x a coarse one, a fine one 16 x
+GRIT_PACKINGS = {"coarse": 12, "default": 3, "fine": 3}
+GRIT_SEEDS = (0, 1, 2)     # the default and fine levels' (and what every level used before 2026-12-14 10:00)
+
+
+def grit_seeds(level_name: str) -> tuple[int, ...]:
+    """The packings the grit mean of ``level_name`` runs over (:data:`GRIT_PACKINGS`)."""
+    return tuple(range(GRIT_PACKINGS[level_name]))
 E_TOL = 0.005
 MAX_E_STEPS = 4
 
@@ -474,10 +483,13 @@ def calibrate_diamond(level_name: str, level: dict, seed: int = 0, tol: float = 
     return hist
 
 
-def grit_mean(case: str, level_name: str, level: dict, seeds=GRIT_SEEDS) -> dict:
-    """Mean grit-shear critical force of ``case`` over the six orientations and ``seeds`` (packings);
-    None if any run found no debonding. Per-seed, per-angle numbers kept."""
+def grit_mean(case: str, level_name: str, level: dict, seeds=None) -> dict:
+    """Mean grit-shear critical force of ``case`` over the six orientations and ``seeds`` (packings; None:
+    :func:`grit_seeds` of the level); None if any run found no debonding. Per-seed, per-angle numbers
+    kept, and the standard error over packings (:func:`dem.levels.packing_standard_error`)."""
+    from .levels import packing_standard_error
     from .virtual.grit_shear import orientation_mean
+    seeds = grit_seeds(level_name) if seeds is None else tuple(seeds)
     per_seed = {}
     for sd in seeds:
         per_seed[str(sd)] = orientation_mean(case, params=_doc({level_name: level}, {}), resolution=level_name,
@@ -490,7 +502,7 @@ def grit_mean(case: str, level_name: str, level: dict, seeds=GRIT_SEEDS) -> dict
     allv = [r["critical_force_n"] for v in per_seed.values() for r in v["per_angle"]]
     return {"mean_n": float(sum(allv) / len(allv)), "seed_means_n": means,
             "std_all_n": float(math.sqrt(sum((x - sum(allv) / len(allv)) ** 2 for x in allv) / len(allv))),
-            "per_seed": per_seed}
+            "standard_error_over_packings_n": packing_standard_error(means), "per_seed": per_seed}
 
 
 def _existing(out_path) -> dict | None:
@@ -585,7 +597,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
         "seed": seed, "matrix_packings": per_level, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
         "uncalibrated": {f"{lvl}.diamond": "Table 4 starting values; grains are rigid clumps in the default grain "
                                            "model" for lvl in levels if "diamond" not in (history.get(lvl) or {})},
-        "verification_targets": VERIFY, "grit_seeds": list(GRIT_SEEDS),
+        "verification_targets": VERIFY, "grit_seeds": {lvl: list(grit_seeds(lvl)) for lvl in resolutions},
         "source": "Chen et al. 2018 Tables 1-4 (targets, starting values); Potyondy & Cundall 2004 (model)",
     }
     doc = _doc(levels, provenance)

@@ -26,7 +26,7 @@ def _synthetic(monkeypatch, ratio_floor):
             return _Rec(trs_mpa=trs)
         return _Rec(ucs_mpa=trs * max(ratio_floor, 1.0 + 1.75 * r), e_gpa=30.0, nu=0.1)
 
-    def fake_grit(case, level_name, level, seeds=C.GRIT_SEEDS):
+    def fake_grit(case, level_name, level, seeds=None):
         return {"mean_n": 3e-7 * level["boundary"]["pb_tensile_pa"], "seed_means_n": []}
 
     monkeypatch.setattr(C, "_run", fake_run)
@@ -118,3 +118,27 @@ def test_calibrate_uses_each_levels_default_packings(monkeypatch, tmp_path):
     assert doc["provenance"]["matrix_packings"] == seen
     C.calibrate(tmp_path / "q.json", resolutions=("coarse",), log=lambda *a: None, cache_dir=None, packings=2)
     assert seen["coarse"] == 2
+
+
+def test_grit_mean_runs_the_levels_packings_and_reports_their_standard_error(monkeypatch):
+    """At coarse the grit mean runs GRIT_PACKINGS["coarse"] packings (twelve); planted packing means
+    40 + 5 k N give the standard error std / sqrt(n) over packings, not over runs."""
+    import numpy as np
+
+    import dem.virtual.grit_shear as G
+    seen = []
+
+    def fake_orientation_mean(case, params=None, resolution="coarse", seed=0, cache_dir=None, **kw):
+        seen.append(seed)
+        f = 40.0 + 5.0 * seed
+        return {"mean_n": f, "per_angle": [{"critical_force_n": f + d} for d in (-1.0, 0.0, 1.0)]}
+
+    monkeypatch.setattr(G, "orientation_mean", fake_orientation_mean)
+    m = C.grit_mean("grit-h230", "coarse", C.start_level("pb_only"))
+    assert seen == list(range(C.GRIT_PACKINGS["coarse"])) and len(seen) == 12
+    means = 40.0 + 5.0 * np.arange(12)
+    assert m["mean_n"] == pytest.approx(means.mean())
+    assert m["standard_error_over_packings_n"] == pytest.approx(means.std(ddof=1) / np.sqrt(12))
+    seen.clear()
+    C.grit_mean("grit-h230", "default", C.start_level("pb_only"))
+    assert seen == [0, 1, 2]
