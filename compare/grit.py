@@ -28,6 +28,8 @@ from cases import ResultRecord, atomic_write_text
 from cases.catalogue import grit_orientation_set
 from cases.measured import lookup, paper_lab, paper_pfc2d
 
+from dem.levels import packing_standard_error
+
 from .sweep import sweep
 
 #: the grit cases of the paper's Table 3
@@ -51,6 +53,9 @@ class GritSolverResult:
     min_n: float | None = None
     max_n: float | None = None
     error_pct: float | None = None            # (mean - lab) / lab
+    # standard error of the mean over packings (the packing is the independent draw: within one the
+    # orientations are close, between packings the means differ by up to 2 x); None with one seed
+    se_n: float | None = None
 
 
 @dataclass
@@ -123,7 +128,9 @@ def grit_check(cases: tuple[str, ...] = GRIT_CASES, solvers: tuple[str, ...] = (
                 vals = [r[k] for r in per_seed if r[k] is not None]
                 per_angle.append(float(np.mean(vals)) if vals else None)
             every = [v for r in per_seed for v in r]
-            per_solver[s] = GritSolverResult(s, angles, per_angle, s_seeds, per_seed, **summarise(every, lab_n))
+            seed_means = [float(np.mean([v for v in r if v is not None])) for r in per_seed if any(v is not None for v in r)]
+            per_solver[s] = GritSolverResult(s, angles, per_angle, s_seeds, per_seed, **summarise(every, lab_n),
+                                             se_n=packing_standard_error(seed_means))
         out[c] = GritCase(c, lab_n, pfc.value if pfc is not None else None, per_solver)
     result = GritCheck(resolution, out, failures)
     atomic_write_text(out_root / "gritcheck.json", json.dumps(result.to_dict(), indent=1))
@@ -177,14 +184,15 @@ def format_grit(check: GritCheck) -> str:
         angles = next(iter(gc.solvers.values())).angles_deg if gc.solvers else []
         lines += ["", f"{name}: lab {f(gc.lab_n)} N, paper PFC2D {f(gc.pfc2d_n)} N",
                   f"{'angle (deg)':14s}" + "".join(f"{a:>8.0f}" for a in angles)
-                  + f"{'mean':>9s}{'std':>7s}{'vs lab':>9s}"]
+                  + f"{'mean':>9s}{'std':>7s}{'se':>6s}{'vs lab':>9s}"]
         if any(len(r.seeds) > 1 for r in gc.solvers.values()):
-            lines.append("(xN: per-angle mean over N packings; mean and std over every run)")
+            lines.append("(xN: per-angle mean over N packings; mean and std over every run; se: standard error "
+                         "of the mean over the packings)")
         for s, r in gc.solvers.items():
             err = "-" if r.error_pct is None else f"{r.error_pct:+.1f}%"
             label = f"{s} (N)" if len(r.seeds) == 1 else f"{s} x{len(r.seeds)} (N)"
             lines.append(f"{label:14s}" + "".join(f"{f(v):>8s}" for v in r.critical_force_n)
-                         + f"{f(r.mean_n):>9s}{f(r.std_n):>7s}{err:>9s}")
+                         + f"{f(r.mean_n):>9s}{f(r.std_n):>7s}{f(r.se_n):>6s}{err:>9s}")
     for k, v in check.failures.items():
         lines.append(f"FAILED {k}: {v}")
     return "\n".join(lines)

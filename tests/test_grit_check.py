@@ -36,7 +36,10 @@ def test_grit_check_means_over_orientation(tmp_path):
     assert dem.error_pct == pytest.approx(100 * (60.0 - 70.5) / 70.5)
     assert dem.std_n == pytest.approx(np.std([60 + 10 * np.cos(np.deg2rad(6 * a)) + 3 * (k - 1)
                                               for k in range(3) for a in range(0, 60, 10)], ddof=1))
+    # packing means 57 / 60 / 63 N (the cos term averages out): standard error 3 / sqrt(3) over packings
+    assert dem.se_n == pytest.approx(3.0 / np.sqrt(3.0))
     fem = c.cases["grit-h280"].solvers["fem"]
+    assert fem.se_n is None                  # one seed
     assert fem.critical_force_n[3] is None  # the failed 30-deg run is kept as a gap, not a number
     assert fem.mean_n == pytest.approx(np.mean([65 + 10 * np.cos(np.deg2rad(6 * a)) for a in (0, 10, 20, 40, 50)]))
     assert any("no drop found" in v for v in c.failures.values())
