@@ -35,10 +35,13 @@ from .sweep import sweep
 #: the grit cases of the paper's Table 3
 GRIT_CASES = ("grit-h230", "grit-h280")
 
-#: packings per solver: the DEM's critical force at coarse depends on which boundary bonds the
-#: packing puts where the tool pulls (seed means 45 / 77 / 91 N at H = 230 um, docs/dem.md), so it
-#: is averaged over the three packings its calibration uses; the FEM has no packing.
-GRIT_SEEDS = {"dem": (0, 1, 2), "fem": (0,)}
+#: packings per solver: the DEM's critical force depends on which boundary bonds the packing puts
+#: where the tool pulls (at coarse the packings' means scatter with a std of 14 N, docs/dem.md, Grit
+#: shear), so it is averaged over the packings its calibration uses at that level
+#: (:data:`dem.calibrate.GRIT_PACKINGS`: twelve at coarse, three at default and fine); the FEM has no packing.
+def default_seeds(resolution: str) -> dict:
+    from dem.calibrate import grit_seeds
+    return {"dem": grit_seeds(resolution), "fem": (0,)}
 
 
 @dataclass
@@ -91,9 +94,9 @@ def grit_check(cases: tuple[str, ...] = GRIT_CASES, solvers: tuple[str, ...] = (
                seeds: dict | None = None, workers: int | None = None, progress: bool = True,
                processes: bool = True, run=None) -> GritCheck:
     """Every solver on every orientation (and packing seed) of every grit case; writes
-    gritcheck.json and gritcheck.png. ``seeds`` maps a solver to its seeds (default GRIT_SEEDS)."""
+    gritcheck.json and gritcheck.png. ``seeds`` maps a solver to its seeds (default :func:`default_seeds`)."""
     out_root = Path(out_root)
-    seeds = {**GRIT_SEEDS, **(seeds or {})}
+    seeds = {**default_seeds(resolution), **(seeds or {})}
     sets = {c: grit_orientation_set(c, angles_deg) for c in cases}
     specs = [lay.label for c in cases for lay in sets[c]]
     items = []

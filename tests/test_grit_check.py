@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cases import ResultRecord, get_layout
-from compare.grit import format_grit, grit_check, summarise
+from compare.grit import default_seeds, format_grit, grit_check, summarise
 
 
 def fake_grit(case, solver, test, resolution, seed, params, out_dir, force, progress):
@@ -25,7 +25,7 @@ def fake_grit(case, solver, test, resolution, seed, params, out_dir, force, prog
 
 def test_grit_check_means_over_orientation(tmp_path):
     c = grit_check(out_root=tmp_path, workers=2, processes=False, run=fake_grit, progress=False,
-                   seeds={"fem": (1,)})
+                   seeds={"dem": (0, 1, 2), "fem": (1,)})
     dem = c.cases["grit-h230"].solvers["dem"]
     # the DEM runs three packings (seeds 0, 1, 2: -3, 0, +3 N), averaged per angle
     assert dem.seeds == [0, 1, 2] and dem.per_seed_n[0][0] == pytest.approx(67.0)
@@ -54,3 +54,9 @@ def test_summarise_without_forces():
     assert summarise([None, None], 70.5) == {}
     s = summarise([70.5], 70.5)
     assert s["std_n"] == 0.0 and s["error_pct"] == 0.0
+
+
+def test_the_dem_grit_check_runs_the_packings_its_calibration_used():
+    from dem.calibrate import GRIT_PACKINGS
+    assert default_seeds("coarse") == {"dem": tuple(range(GRIT_PACKINGS["coarse"])), "fem": (0,)}
+    assert len(default_seeds("coarse")["dem"]) == 12 and default_seeds("default")["dem"] == (0, 1, 2)
