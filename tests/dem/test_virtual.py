@@ -14,7 +14,7 @@ def test_bend_peak_moves_less_than_2_percent_when_velocity_halves():
 
     Measured with the spectral timestep and the three-packing coarse calibration of 2026-12-14 09:15 UTC:
     peak 9409 N at 0.25 m/s, 9232 N at 0.125 m/s, 1.9 % (a narrow pass; the bar's seeds 1 and 2: 1.0 % and
-    1.0 %, /work/scratch/rate_seeds.py in the session note; with the one-packing coarse file of
+    1.0 %, measured 2026-12-14 10:10; with the one-packing coarse file of
     03:44, 12689 / 12500 N, 1.5 %; under the PFC rule and the 02:06 file: 12653 / 12490 N, 1.3 %; at the
     earlier 0.5 m/s the peak was chaotic: a 0.1 nm perturbation of the discs moved it 3 %, and 0.5
     against 0.25 m/s was 4.9-7.0 %; docs/dem.md, Loading rate). The runs are deterministic; the bound is
