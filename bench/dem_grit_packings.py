@@ -11,7 +11,9 @@ cache ($DTRS_CACHE/calibration/dem, as the calibration's), so a rerun resumes.
 
 Measured 2026-12-14 09:40-09:47 UTC with the coarse level of 09:15 (boundary 0.2284 GPa), twelve
 packings: H = 230 um 61.1 +- 4.1 N, H = 280 um 48.0 +- 2.7 N, ratio 0.786 +- 0.069 (bootstrap
-0.669-0.928): the miss is real; docs/dem.md, Grit shear.
+0.669-0.928): the miss is real; docs/dem.md, Grit shear. With the shipped coarse level of 09:59
+(boundary 0.2635 GPa, fitted on these twelve): 70.5 +- 4.7 / 55.4 +- 3.1 N, ratio 0.786 +- 0.068
+(bootstrap 0.670-0.927), 90 s on one core with a warm JIT (bench/dem_grit_packings.json).
 """
 
 import argparse
