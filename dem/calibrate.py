@@ -39,9 +39,14 @@ travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/dem.md).
    ratio and the UCS measured there. The boundary keeps its own ratio.
 4. **Boundary strength** scaled the same way to the grit-shear critical
    force at H = 230 um, on the MEAN over the six orientations of
-   ``cases.catalogue.grit_orientation_set`` and the packings ``GRIT_SEEDS``
-   (a coarse grain holds ~12-17 boundary bonds, so one packing is one noisy
-   draw: docs/dem.md has the per-angle, per-packing numbers).
+   ``cases.catalogue.grit_orientation_set`` and the level's packings
+   ``GRIT_PACKINGS`` (twelve at coarse: a coarse grain holds 9-21 boundary
+   bonds, so one packing is one noisy draw, and three left a standard error
+   of 8 N; docs/dem.md, Grit shear, has the per-angle, per-packing numbers).
+
+The matrix steps 1-2 run on ``DEFAULT_PACKINGS`` of the level (three at
+coarse) unless ``packings`` says otherwise: their readings are means over
+the packings.
 5. **Verification**, no refit: the same mean at H = 280 um, and the Table 5
    segment (``verify-30-40-c50``, lab TRS 786 MPa, the paper's PFC2D 743).
 
