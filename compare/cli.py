@@ -143,14 +143,14 @@ def cmd_sweep(args) -> int:
 
 #: DEM packings of ``dtrs compare`` by level: at coarse the bar's TRS scatters by +-27 % between packings
 #: (docs/dem.md, Refinement), at default its modulus by 1.9 % (a default bend takes 10-17 min)
-DEFAULT_PACKINGS = {"coarse": 3}
+COMPARE_PACKINGS = {"coarse": 3}
 
 
 def cmd_compare(args) -> int:
     from .crosscheck import crosscheck, format_crosscheck
 
     solvers = tuple(args.solver or ("dem", "fem"))
-    packings = args.packings if args.packings is not None else DEFAULT_PACKINGS.get(args.resolution, 1)
+    packings = args.packings if args.packings is not None else COMPARE_PACKINGS.get(args.resolution, 1)
     if packings < 1:
         raise ValueError(f"--packings = {packings}: allowed an integer >= 1")
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,

@@ -81,7 +81,6 @@ VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment
 #: so three give a standard error of 8 N (11 % of the 70.5 N target) and twelve 4 N (docs/dem.md, Grit
 #: shear); a default grit run costs about 4 x a coarse one, a fine one 16 x
 GRIT_PACKINGS = {"coarse": 12, "default": 3, "fine": 3}
-GRIT_SEEDS = (0, 1, 2)     # the default and fine levels' (and what every level used before 2026-12-14 10:00)
 
 
 def grit_seeds(level_name: str) -> tuple[int, ...]:
