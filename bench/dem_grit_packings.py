@@ -2,6 +2,13 @@
 Table 3 on N packings (seeds 0 .. N-1), six orientations each, one parameter level.
 
     python bench/dem_grit_packings.py [--packings 12] [--resolution coarse] [--params FILE]
+                                      [--shear-ratio R [--write-params FILE]]
+
+``--shear-ratio R`` first sets the diamond/matrix boundary's tau_pb = R sigma_pb and scales both until
+the H = 230 um mean over the packings is the lab's 70.5 N (secant on F proportional to the strength,
+within 2 %, at most four iterates), then runs H = 280 um; ``--write-params`` saves that parameter file
+(for ``dtrs run verify-30-40-c50 --solver dem --params FILE``). A diagnosis of the H = 280 um miss, not a
+calibration: R = 0.25 brings the ratio to 0.984 +- 0.072 (docs/dem.md, Grit shear).
 
 Prints each packing's means, then the means over packings with their standard errors
 (dem.levels.packing_standard_error: the packing is the independent draw), the force ratio
@@ -27,7 +34,7 @@ from dem import calibrate as C
 from dem import params as P
 from dem.levels import packing_standard_error
 
-OUT = Path(__file__).with_name("dem_grit_packings.json")
+OUT = Path(__file__).with_name("dem_grit_packings.json")   # --shear-ratio R: dem_grit_packings_tau<R>.json
 LAB = {"grit-h230": 70.5, "grit-h280": 67.3}   # Table 3 (cases.measured)
 
 
@@ -53,26 +60,47 @@ def main(argv=None):
     ap.add_argument("--packings", type=int, default=12)
     ap.add_argument("--resolution", default="coarse", choices=list(P.LEVELS))
     ap.add_argument("--params", default=None, help="DEM parameter file (default: the shipped one)")
+    ap.add_argument("--shear-ratio", type=float, default=None, metavar="R",
+                    help="boundary tau_pb / sigma_pb, refitted to H = 230 um first (a diagnosis)")
+    ap.add_argument("--write-params", default=None, metavar="FILE", help="with --shear-ratio: save the refitted file")
     a = ap.parse_args(argv)
     if a.packings < 2:
         raise SystemExit(f"--packings = {a.packings}: allowed an integer >= 2 (a standard error needs two)")
+    if a.shear_ratio is not None and not 0 < a.shear_ratio <= 1:
+        raise SystemExit(f"--shear-ratio = {a.shear_ratio}: allowed 0 < R <= 1")
     doc, source = P.load(a.params, level=a.resolution)
     level = doc["levels"][a.resolution]
     C._CACHE["dir"] = C.default_cache_dir()
+    seeds = tuple(range(a.packings))
     rows = {}
     try:
+        refit = None
+        if a.shear_ratio is not None:
+            s = level["boundary"]["pb_tensile_pa"]
+            refit = []
+            for _ in range(4):
+                level["boundary"]["pb_tensile_pa"], level["boundary"]["pb_shear_pa"] = s, a.shear_ratio * s
+                f = C.grit_mean("grit-h230", a.resolution, level, seeds=seeds)["mean_n"]
+                refit.append({"sigma_pa": s, "tau_pa": a.shear_ratio * s, "h230_mean_n": f})
+                print(f"tau / sigma {a.shear_ratio}: sigma {s / 1e9:.4f} GPa -> H = 230 um {f:.1f} N", flush=True)
+                if abs(f / LAB["grit-h230"] - 1) < 0.02:
+                    break
+                s *= LAB["grit-h230"] / f
+            if a.write_params:
+                atomic_write_text(Path(a.write_params), json.dumps({**doc, "levels": {a.resolution: level}}, indent=1))
         for sd in range(a.packings):
             rows[str(sd)] = {case: C.grit_mean(case, a.resolution, level, seeds=(sd,))["mean_n"] for case in LAB}
             print(f"packing {sd}: H = 230 um {rows[str(sd)]['grit-h230']:.1f} N, "
                   f"H = 280 um {rows[str(sd)]['grit-h280']:.1f} N", flush=True)
     finally:
         C._CACHE["dir"] = None
-    out = {"params": source, "resolution": a.resolution, "params_hash": P.params_hash(level), "per_packing_n": rows,
-           **summarise(rows)}
+    out = {"params": source, "resolution": a.resolution, "params_hash": P.params_hash(level), "shear_ratio": a.shear_ratio,
+           "refit": refit, "per_packing_n": rows, **summarise(rows)}
     print(f"H = 230 um {out['h230_mean_n']:.1f} +- {out['h230_se_n']:.1f} N, H = 280 um {out['h280_mean_n']:.1f} "
           f"+- {out['h280_se_n']:.1f} N; ratio {out['ratio']:.3f} +- {out['ratio_se']:.3f} (bootstrap 95 % "
           f"{out['ratio_bootstrap_95'][0]:.3f}-{out['ratio_bootstrap_95'][1]:.3f}), lab {out['lab_ratio']:.3f}")
-    atomic_write_text(OUT, json.dumps(out, indent=1))
+    path = OUT if a.shear_ratio is None else OUT.with_name(f"dem_grit_packings_tau{a.shear_ratio:g}.json")
+    atomic_write_text(path, json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":
