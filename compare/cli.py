@@ -358,6 +358,12 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"dtrs: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        if os.environ.get("DTRS_DEBUG"):
+            raise
+        print("dtrs: interrupted. Finished results are kept; a DEM run in progress saved a checkpoint at most "
+              "5 minutes old (DTRS_CHECKPOINT_S): rerun the same command to go on from there.", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

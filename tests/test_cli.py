@@ -126,3 +126,23 @@ def test_grit_check_runs_the_fem_over_orientation(capsys, tmp_path):
     assert (tmp_path / "gritcheck.png").exists()
     code, out, _ = run(capsys, "grit", "--solver", "fem", "--out", str(tmp_path), "--workers", "1", "--quiet")
     assert code == 0 and "mean" in out and "grit-h280" in out
+
+
+def test_an_interrupt_exits_130_with_how_to_resume(capsys, monkeypatch):
+    """Ctrl-C in any subcommand: no traceback, exit 130, and how to go on from the checkpoint."""
+    import argparse
+
+    import compare.cli as cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    def parser():
+        p = argparse.ArgumentParser()
+        p.set_defaults(func=interrupted, command="run")
+        return p
+
+    monkeypatch.setattr(cli, "build_parser", parser)
+    code = cli.main([])
+    err = capsys.readouterr().err
+    assert code == 130 and "interrupted" in err and "rerun the same command" in err
