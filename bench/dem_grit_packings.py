@@ -5,8 +5,8 @@ Table 3 on N packings (seeds 0 .. N-1), six orientations each, one parameter lev
                                       [--shear-ratio R [--write-params FILE]]
 
 ``--shear-ratio R`` first sets the diamond/matrix boundary's tau_pb = R sigma_pb and scales both until
-the H = 230 um mean over the packings is the lab's 70.5 N (secant on F proportional to the strength,
-within 2 %, at most four iterates), then runs H = 280 um; ``--write-params`` saves that parameter file
+the H = 230 um mean over the packings is the lab's 70.5 N (dem.calibrate.solve_scale, within 2 %,
+at most four iterates), then runs H = 280 um; ``--write-params`` saves that parameter file
 (for ``dtrs run verify-30-40-c50 --solver dem --params FILE``). A diagnosis of the H = 280 um miss, not a
 calibration: R = 0.25 brings the ratio to 0.984 +- 0.072 (docs/dem.md, Grit shear).
 
@@ -76,16 +76,13 @@ def main(argv=None):
     try:
         refit = None
         if a.shear_ratio is not None:
-            s = level["boundary"]["pb_tensile_pa"]
-            refit = []
-            for _ in range(4):
+            def h230(s):
                 level["boundary"]["pb_tensile_pa"], level["boundary"]["pb_shear_pa"] = s, a.shear_ratio * s
-                f = C.grit_mean("grit-h230", a.resolution, level, seeds=seeds)["mean_n"]
-                refit.append({"sigma_pa": s, "tau_pa": a.shear_ratio * s, "h230_mean_n": f})
-                print(f"tau / sigma {a.shear_ratio}: sigma {s / 1e9:.4f} GPa -> H = 230 um {f:.1f} N", flush=True)
-                if abs(f / LAB["grit-h230"] - 1) < 0.02:
-                    break
-                s *= LAB["grit-h230"] / f
+                return C.grit_mean("grit-h230", a.resolution, level, seeds=seeds)["mean_n"]
+
+            s, _, refit = C.solve_scale(h230, level["boundary"]["pb_tensile_pa"], LAB["grit-h230"], 0.02, 4,
+                                        label=f"tau / sigma {a.shear_ratio}: sigma")
+            h230(s)          # the best measured iterate (cached)
             if a.write_params:
                 atomic_write_text(Path(a.write_params), json.dumps({**doc, "levels": {a.resolution: level}}, indent=1))
         for sd in range(a.packings):

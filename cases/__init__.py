@@ -9,14 +9,14 @@ from .catalogue import CASES, SERIES, CatalogueCase, check_case_or_spec, get_lay
 from .errors import CasesError, LayoutError, MeasuredDataError, PackingError, ResultError, SpecError
 from .grain import Grain
 from .layout import Layout, area_fraction_to_concentration, concentration_to_area_fraction
-from .result import ResultRecord, atomic_write_text
+from .result import ResultRecord, atomic_write_bytes, atomic_write_text
 from .spec import ParsedSpec, format_spec, parse_spec
 from .specimen import Specimen
 
 __all__ = [
     "CASES", "SERIES", "CatalogueCase", "get_layout", "check_case_or_spec",
     "CasesError", "LayoutError", "MeasuredDataError", "PackingError", "ResultError", "SpecError",
-    "Grain", "Layout", "Specimen", "ResultRecord", "atomic_write_text",
+    "Grain", "Layout", "Specimen", "ResultRecord", "atomic_write_bytes", "atomic_write_text",
     "ParsedSpec", "format_spec", "parse_spec",
     "area_fraction_to_concentration", "concentration_to_area_fraction",
 ]

@@ -135,12 +135,18 @@ class ResultRecord:
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     """Write text to path through a temporary file in the same folder and os.replace."""
+    return atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write bytes to path through a temporary file in the same folder and os.replace (a kill during the
+    write leaves the old file whole)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
         # mkstemp makes the file 0600; give it the mode a plain open() would (0666 less the umask)
         umask = os.umask(0)
         os.umask(umask)

@@ -24,10 +24,11 @@ from __future__ import annotations
 import os
 import pickle
 import sys
-import tempfile
 import time
 import warnings
 from pathlib import Path
+
+from cases import atomic_write_bytes
 
 FORMAT = 1
 DEFAULT_EVERY_S = 300.0
@@ -104,15 +105,7 @@ class Checkpoint:
     def save(self, sim, driver_state: dict) -> None:
         doc = {"format": FORMAT, "key": self.key, "sim": sim.__dict__, "driver": driver_state,
                "wall_s": self.wall_s(), "saved_at": time.time()}
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=self.path.name + ".", suffix=".tmp", dir=self.path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                pickle.dump(doc, fh, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(tmp, self.path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write_bytes(self.path, pickle.dumps(doc, protocol=pickle.HIGHEST_PROTOCOL))
         self.saved += 1
 
     def clear(self) -> None:
