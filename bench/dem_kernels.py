@@ -3,7 +3,7 @@
     .venv/bin/python bench/dem_kernels.py [--out bench/dem_kernels.json] [--steps 2000]
 
 A matrix-only 30 x 6 mm bar at the ``default`` (~18k discs) and ``fine``
-(~74k discs) packings, unbreakable bonds, the loading pin moving down at
+(~74k discs) packings, the shipped parameters with unbreakable bonds, the loading pin moving down at
 0.5 m/s (so walls and contacts are live), on 1 and 2 numba threads. Reports
 bond-steps/s and particle-steps/s of the whole step (``run_steps``: the contact
 list rebuilds and stability checks between chunks included), best and median
@@ -41,10 +41,15 @@ from dem.virtual.common import make_simulation
 def _pinned_simulation(layout_name: str, resolution: str, threads: int):
     """An unbreakable bar of the layout at a level, with the three pins (loading pin at 0.5 m/s);
     returns it and the build time (s)."""
-    doc = P.unbreakable(P.starting_params())
+    # the shipped parameters made unbreakable: what the virtual tests run (no contact bonds, so every
+    # bond's contact takes the compression-only, Coulomb-slip path; the starting parameters' contact
+    # bonds skipped it and measured 25 % faster than real runs). A level the file does not hold yet
+    # (fine) takes the default level's numbers: the same kernel work, on the finer packing.
+    doc = P.unbreakable(P.load()[0])
+    level = doc["levels"].get(resolution, doc["levels"]["default"])
     layout = get_layout(layout_name)
     t0 = time.perf_counter()
-    sim = make_simulation(layout, doc["levels"][resolution], resolution, 0)
+    sim = make_simulation(layout, level, resolution, 0)
     build_s = time.perf_counter() - t0
     sim.threads = threads
     spec = layout.specimen

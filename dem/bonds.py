@@ -90,12 +90,15 @@ def contact_force(kn, ks, mu, gap, fs_old, dus, bonded):
     fs = fs_old - ks * dus
     slipped = False
     if not bonded:
-        if fn > 0.0:
-            fn = 0.0
+        # written as min / max (selects, no branches): whether a bond's contact is in tension or
+        # slipping is a coin toss for the branch predictor, and every bond of a parameter set
+        # without contact bonds takes this path each step (measured: 7-8 ns a bond). The same
+        # values as "if fn > 0: fn = 0; if |fs| > cap: fs = copysign(cap, fs)" (up to the sign
+        # of a zero force).
+        fn = min(fn, 0.0)
         cap = -mu * fn
-        if abs(fs) > cap:
-            fs = math.copysign(cap, fs)
-            slipped = True
+        slipped = abs(fs) > cap
+        fs = min(max(fs, -cap), cap)
     return fn, fs, slipped
 
 
@@ -213,7 +216,10 @@ def particle_csr(n: int, pi: np.ndarray, pj: np.ndarray):
     owner = np.concatenate((pi, pj)).astype(np.int64)
     pair = np.concatenate((np.arange(m), np.arange(m))).astype(np.int64)
     side = np.concatenate((np.zeros(m, np.int64), np.ones(m, np.int64)))
-    order = np.argsort(owner, kind="stable")
+    # by owner, then by pair index: a particle's pairs in increasing pair order whatever its side,
+    # which is the order a serial loop over pairs that adds straight into the particles meets them
+    # (so the scatter of the one-thread step and this gather sum alike, bit for bit)
+    order = np.lexsort((pair, owner))
     ptr = np.zeros(n + 1, np.int64)
     np.add.at(ptr, owner + 1, 1)
     return np.cumsum(ptr), pair[order], side[order]
@@ -295,9 +301,14 @@ def bond_constants(r, bi, bj, bfam, bd0, table):
 
 
 def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
-               bft, brk_step, brk_mode, brk_xy, released):
+               bft, brk_step, brk_mode, brk_xy, released, scatter, pf, ptq):
     """All bonds: :func:`bond_update` with the per-bond constants ``bk`` (:func:`bond_constants`);
     bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]).
+
+    ``scatter`` (serial twin only: the parallel one would race) also adds each bond's row into
+    the particles' forces pf and torques ptq (zeroed by the caller) as it goes, in increasing
+    bond order: the same sums, in the same order, as :func:`gather_all` over the bond CSR
+    (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass.
 
     The body is written out in the loop, not called: a serial numba loop that calls a function
     with twenty array arguments pays their reference counting on every call (measured 13 ms
@@ -371,6 +382,13 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
         bft[b, 1] = -fn * ny + fs * nx
         bft[b, 2] = -fs * ra - mp
         bft[b, 3] = -fs * rb + mp
+        if scatter:
+            pf[i, 0] -= bft[b, 0]
+            pf[i, 1] -= bft[b, 1]
+            ptq[i] += bft[b, 2]
+            pf[j, 0] += bft[b, 0]
+            pf[j, 1] += bft[b, 1]
+            ptq[j] += bft[b, 3]
 
 
 bond_pass, bond_pass_par = twin(_bond_pass)

@@ -242,6 +242,29 @@ kick_drift_ser, kick_drift = twin(_kick_drift)
 
 
 @njit(cache=True)
+def add_contact_rows(ci, cj, cft, fc, tc, f, tq):
+    """f, tq += each particle's contacts' sum, the sum taken in increasing contact order (that of
+    the contact CSR, dem.bonds.particle_csr) into fc, tc, which are left zeroed: what
+    dem.bonds.gather_all adds for the contacts, bit for bit, without its indirect pass."""
+    for k in range(ci.shape[0]):
+        i = ci[k]
+        j = cj[k]
+        fc[i, 0] -= cft[k, 0]
+        fc[i, 1] -= cft[k, 1]
+        tc[i] += cft[k, 2]
+        fc[j, 0] += cft[k, 0]
+        fc[j, 1] += cft[k, 1]
+        tc[j] += cft[k, 3]
+    for p in range(f.shape[0]):
+        f[p, 0] += fc[p, 0]
+        f[p, 1] += fc[p, 1]
+        tq[p] += tc[p]
+        fc[p, 0] = 0.0
+        fc[p, 1] = 0.0
+        tc[p] = 0.0
+
+
+@njit(cache=True)
 def advance(nsteps, dt, alpha, step0, half_skin, par,
             x, v, th, w, r, inv_m, inv_i, active, pfam,
             bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
@@ -267,6 +290,8 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
     lim2 = half_skin * half_skin
     has_clumps = cx.shape[0] > 0
     has_contacts = ci.shape[0] > 0
+    fc = np.zeros((n, 2))        # the contacts' sums of the one-thread step (add_contact_rows)
+    tc = np.zeros(n)
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
     if par:
         acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
@@ -284,16 +309,22 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
         # forces: bonds, contacts, one gather, then the walls (serial: a handful of discs)
         if par:
             bond_pass_par(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step0 + s,
-                          bft, brk_step, brk_mode, brk_xy, released)
+                          bft, brk_step, brk_mode, brk_xy, released, False, f, tq)
             if has_contacts:
                 contact_pass_par(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft)
             gather_all_par(n, bptr, bcode, bft, cptr, ccode, cft, has_contacts, f, tq)
         else:
+            # one thread: the bond pass adds into f, tq as it goes (no gather pass); the same sums
+            # in the same order as gather_all (dem.bonds._bond_pass), so the same bits
+            for p in range(n):
+                f[p, 0] = 0.0
+                f[p, 1] = 0.0
+                tq[p] = 0.0
             bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step0 + s,
-                      bft, brk_step, brk_mode, brk_xy, released)
+                      bft, brk_step, brk_mode, brk_xy, released, True, f, tq)
             if has_contacts:
                 contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft)
-            gather_all(n, bptr, bcode, bft, cptr, ccode, cft, has_contacts, f, tq)
+                add_contact_rows(ci, cj, cft, fc, tc, f, tq)
         wall_forces(x, r, wtype, wgeo, wkn, wptr, widx, f, wforce)
         for wl in range(nw):
             wsum[wl, 0] += wforce[wl, 0]
