@@ -43,7 +43,9 @@ def threads_for(n_particles: int) -> int:
 
     Measured on the shared 2-core machine (bench/dem_kernels.py): one thread 28.8 M bond-steps/s at
     18k discs, two threads 1.5 M while another process held a core (each parallel region waits for
-    the descheduled thread). Ask for 2 only on an otherwise idle machine."""
+    the descheduled thread). Ask for 2 only on an otherwise idle machine, and in the environment
+    before dem is imported: the OpenMP wait policy follows it (dem/__init__.py; the coarse segment
+    bend 44.1 s on one thread, 31.1 s on two spinning, 97.5 s on two sleeping)."""
     env = os.environ.get("DTRS_DEM_THREADS")
     if env:
         try:
