@@ -99,7 +99,24 @@ def cmd_measured(args) -> int:
 
 
 # --------------------------------------------------------------------- run
+def _set_dem_threads(threads) -> None:
+    """``--threads N``: the DEM's numba threads (dem.engine.threads_for reads DTRS_DEM_THREADS). Set before
+    dem is imported, so that the OpenMP wait policy follows (dem/__init__.py: two threads spin)."""
+    if threads is None:
+        return
+    if threads < 1:
+        raise ValueError(f"--threads = {threads}: allowed an integer >= 1")
+    cores = os.cpu_count() or 1
+    if threads > cores:
+        raise ValueError(f"--threads = {threads}: allowed 1 .. {cores} (the cores of this machine)")
+    if "dem" in sys.modules and threads > 1 and os.environ.get("OMP_WAIT_POLICY", "").upper() != "ACTIVE":
+        print("dtrs: dem was imported before --threads was read; its threads will sleep between parallel "
+              "regions (slower)", file=sys.stderr)
+    os.environ["DTRS_DEM_THREADS"] = str(threads)
+
+
 def cmd_run(args) -> int:
+    _set_dem_threads(getattr(args, "threads", None))
     from .runner import run_case
 
     out = args.out
@@ -258,6 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p_run.add_argument("--force", action="store_true", help="recompute even if a finished result exists")
     p_run.add_argument("--no-vtk", action="store_true", help="skip the VTK files")
+    p_run.add_argument("--threads", type=int, default=None, metavar="N",
+                       help="DEM threads (default 1, or DTRS_DEM_THREADS); 2 pays off only on an otherwise "
+                            "idle machine (coarse segment bend 44 s on one thread, 31 s on two)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
     p_run.add_argument("--json", action="store_true", help="print the result record as JSON")
     p_run.set_defaults(func=cmd_run)

@@ -146,3 +146,25 @@ def test_an_interrupt_exits_130_with_how_to_resume(capsys, monkeypatch):
     code = cli.main([])
     err = capsys.readouterr().err
     assert code == 130 and "interrupted" in err and "rerun the same command" in err
+
+
+def test_run_threads_out_of_range_is_refused_before_any_work(capsys, tmp_path):
+    code, _, err = run(capsys, "run", "matrix", "--solver", "dem", "--threads", "0", "--out", str(tmp_path))
+    assert code == 2 and "--threads = 0" in err and "allowed" in err
+    assert not (tmp_path / "result.json").exists()
+
+
+@pytest.mark.slow
+def test_run_threads_2_runs_the_dem_on_two_threads(tmp_path):
+    """A fresh process (the wait policy is read when dem is imported): the record says 2 threads."""
+    import os
+
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core")
+    proc = subprocess.run([sys.executable, "-m", "compare.cli", "run", "grit-h230", "--solver", "dem", "--test",
+                           "grit_shear", "--threads", "2", "--no-vtk", "--quiet", "--json", "--out", str(tmp_path)],
+                          capture_output=True, text=True, env={k: v for k, v in os.environ.items()
+                                                               if k not in ("DTRS_DEM_THREADS", "OMP_WAIT_POLICY")})
+    assert proc.returncode == 0, proc.stderr
+    rec = json.loads(proc.stdout)
+    assert rec["extra"]["threads"] == 2 and rec["critical_force_n"] > 0
