@@ -19,10 +19,12 @@ STATE = ("x", "v", "th", "w", "f", "tq", "pb_fs", "pb_m", "c_fs", "pb_ok", "cb_o
          "released", "cfs", "ci", "cj", "wforce", "wgeo", "cx", "cv", "cth", "cw")
 
 
-def _violent(seed=3):
+def _violent(seed=3, params="starting"):
     """A coarse 50 % segment (clumps), pins driven fast and random velocities: bonds break,
-    contacts form, the Verlet list is rebuilt early."""
-    doc = P.starting_params()
+    contacts form, the Verlet list is rebuilt early. ``params``: "starting" (strong contact
+    bonds: each bond's contact is a bonded spring) or "shipped" (no contact bonds, as every
+    calibrated file: each bond's contact is compression-only with Coulomb slip)."""
+    doc = P.starting_params() if params == "starting" else P.load()[0]
     sim = make_simulation(get_layout("verify-30-40-c50"), doc["levels"]["coarse"], "coarse", 0)
     spec = get_layout("verify-30-40-c50").specimen
     pins = spec.pin_centres_mm()
@@ -44,12 +46,13 @@ def _run_reference(sim, nsteps, chunk=100):
     run_steps_reference(sim, nsteps, chunk)
 
 
+@pytest.mark.parametrize("params", ["starting", "shipped"])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_fast_step_bit_identical_to_reference(threads):
+def test_fast_step_bit_identical_to_reference(threads, params):
     if threads > numba.config.NUMBA_NUM_THREADS:
         pytest.skip("needs 2 numba threads")
-    ref = _violent()
-    fast = _violent()
+    ref = _violent(params=params)
+    fast = _violent(params=params)
     fast.threads = threads
     nsteps = 1500
     before = numba.get_num_threads()
@@ -79,3 +82,4 @@ def test_fast_step_repeats_bit_identically():
     b.run_steps(600)
     for name in STATE:
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
