@@ -400,42 +400,50 @@ def pair_codes(n: int, pi: np.ndarray, pj: np.ndarray):
     return ptr, (2 * pair + side).astype(np.int32)
 
 
+@njit(cache=True, inline="always")
+def particle_sum(p, bptr, bcode, bft, cptr, ccode, cft, has_contacts):
+    """(F_x, F_y, torque) on particle p: (its bonds' rows summed) + (its contacts' rows summed), each
+    sum in CSR order (:func:`particle_csr`)."""
+    fx = 0.0
+    fy = 0.0
+    t = 0.0
+    for k in range(bptr[p], bptr[p + 1]):
+        c = bcode[k]
+        b = c >> 1
+        if c & 1:
+            fx += bft[b, 0]
+            fy += bft[b, 1]
+            t += bft[b, 3]
+        else:
+            fx -= bft[b, 0]
+            fy -= bft[b, 1]
+            t += bft[b, 2]
+    if has_contacts:
+        gx = 0.0
+        gy = 0.0
+        u = 0.0
+        for k in range(cptr[p], cptr[p + 1]):
+            c = ccode[k]
+            q = c >> 1
+            if c & 1:
+                gx += cft[q, 0]
+                gy += cft[q, 1]
+                u += cft[q, 3]
+            else:
+                gx -= cft[q, 0]
+                gy -= cft[q, 1]
+                u += cft[q, 2]
+        fx += gx
+        fy += gy
+        t += u
+    return fx, fy, t
+
+
 def _gather_all(n, bptr, bcode, bft, cptr, ccode, cft, has_contacts, f, tq):
     """f, tq of every particle = (its bonds' sum) + (its contacts' sum), each sum in CSR order,
     exactly what :func:`gather` on bonds (assign) then on contacts (add) gives; one pass."""
     for p in prange(n):
-        fx = 0.0
-        fy = 0.0
-        t = 0.0
-        for k in range(bptr[p], bptr[p + 1]):
-            c = bcode[k]
-            b = c >> 1
-            if c & 1:
-                fx += bft[b, 0]
-                fy += bft[b, 1]
-                t += bft[b, 3]
-            else:
-                fx -= bft[b, 0]
-                fy -= bft[b, 1]
-                t += bft[b, 2]
-        if has_contacts:
-            gx = 0.0
-            gy = 0.0
-            u = 0.0
-            for k in range(cptr[p], cptr[p + 1]):
-                c = ccode[k]
-                q = c >> 1
-                if c & 1:
-                    gx += cft[q, 0]
-                    gy += cft[q, 1]
-                    u += cft[q, 3]
-                else:
-                    gx -= cft[q, 0]
-                    gy -= cft[q, 1]
-                    u += cft[q, 2]
-            fx += gx
-            fy += gy
-            t += u
+        fx, fy, t = particle_sum(p, bptr, bcode, bft, cptr, ccode, cft, has_contacts)
         f[p, 0] = fx
         f[p, 1] = fy
         tq[p] = t
