@@ -214,9 +214,11 @@ def cmd_calibrate(args) -> int:
     if args.solver == "dem":
         extra = {"start_from": args.start_from, "cache": not args.no_cache,
                  "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs,
-                 "packings": args.packings}
-    elif args.start_from is not None or args.no_cache or args.diamond_only or args.fit_ucs or args.packings is not None:
-        raise ValueError(f"--start-from / --no-cache / --diamond-only / --fit-ucs / --packings: DEM calibration options; "
+                 "packings": args.packings, "workers": args.workers, "scheduler": args.scheduler}
+    elif (args.start_from is not None or args.no_cache or args.diamond_only or args.fit_ucs or args.packings is not None
+          or args.workers is not None or args.scheduler is not None):
+        raise ValueError(f"--start-from / --no-cache / --diamond-only / --fit-ucs / --packings / --workers / "
+                         f"--scheduler: DEM calibration options; "
                          f"solver = {args.solver!r} "
                          f"does not take them (allowed with 'dem')")
     report = api.calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
@@ -353,6 +355,11 @@ def build_parser() -> argparse.ArgumentParser:
     p_cal.add_argument("--packings", type=int, default=None, metavar="N",
                        help="dem: fit the matrix bar's E and TRS on the mean over N packings (default: as the "
                             "shipped file, 3 at coarse, 1 at default and fine)")
+    p_cal.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="dem: run the independent runs (packings, grit packings) side by side on a dask "
+                            "LocalCluster of N single-thread processes (default: one process)")
+    p_cal.add_argument("--scheduler", default=None, metavar="ADDR",
+                       help="dem: ... or on the dask cluster at ADDR (e.g. tcp://10.0.0.5:8786)")
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
     p_cal.set_defaults(func=cmd_calibrate)

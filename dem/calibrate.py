@@ -106,6 +106,55 @@ def default_cache_dir() -> Path:
     return cache_dir().parent / "calibration" / "dem"
 
 
+#: where the calibration's independent runs go (set by :func:`calibrate`): None, this process, one run
+#: after the other; else a dask.distributed Client (a LocalCluster of worker processes, or a cluster)
+_POOL: dict = {"client": None}
+
+
+class _Deferred:
+    """A run for this process, made when its result is asked for (the serial stand-in of a dask future,
+    so that the order and the early exits of the serial calibration are kept). Its arguments are copied
+    when it is made: a level edited afterwards does not change it."""
+
+    def __init__(self, fn, args):
+        self._fn, self._args, self._done, self._value = fn, copy.deepcopy(args), False, None
+
+    def result(self):
+        if not self._done:
+            self._value, self._done = self._fn(*self._args), True
+        return self._value
+
+
+def _in_worker(cache_dir, fn, args):
+    """``fn(*args)`` in a dask worker, with the calibration's run cache (each worker process has its
+    own copy of this module; a thread worker shares the caller's, and sets the same value)."""
+    before = _CACHE["dir"]
+    _CACHE["dir"] = cache_dir
+    try:
+        return fn(*args)
+    finally:
+        _CACHE["dir"] = before
+
+
+def _submit(fn, *args):
+    """Start ``fn(*args)`` where :data:`_POOL` says; returns something with ``.result()``."""
+    client = _POOL["client"]
+    if client is None:
+        return _Deferred(fn, args)
+    return client.submit(_in_worker, _CACHE["dir"], fn, args, pure=False)
+
+
+def _map(fn, arg_tuples):
+    """``[fn(*a) for a in arg_tuples]``, the runs side by side on the pool's workers if there is one."""
+    futures = [_submit(fn, *a) for a in arg_tuples]
+    return [f.result() for f in futures]
+
+
+def _bar(progress: bool) -> bool:
+    """Progress bars only when the runs are made in this process (workers' bars would interleave)."""
+    return progress and _POOL["client"] is None
+
+
 def _run(layout, test, level_name, level, seed, progress, protocol=None):
     from .api import run
     return run(layout, test=test, resolution=level_name, seed=seed, params=_doc({level_name: level}, {}),
@@ -141,7 +190,7 @@ def _check_packings(packings) -> None:
 
 def _mean_readings(level_name, level, seeds, progress) -> dict:
     """:func:`_moduli_readings` (no compression) averaged over packings ``seeds``; one seed: that reading."""
-    each = [_moduli_readings(level_name, level, sd, progress, compression=False) for sd in seeds]
+    each = _map(_moduli_readings, [(level_name, level, sd, _bar(progress), False) for sd in seeds])
     if len(each) == 1:
         return each[0]
     out = {k: (float(np.mean([e[k] for e in each])) if isinstance(v, float) else v) for k, v in each[0].items()}
@@ -301,7 +350,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
 
     def trs_of(s):
         _set_strength(level["matrix"], s)
-        recs = [_run(matrix, "bend", level_name, level, sd, progress) for sd in seeds]
+        recs = _map(_run, [(matrix, "bend", level_name, level, sd, _bar(progress)) for sd in seeds])
         trs_each = [r.trs_mpa for r in recs]
         trs_mean = None if any(t is None for t in trs_each) else float(np.mean(trs_each))
 
@@ -396,12 +445,13 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     hist["result"]["grit_h230_n"] = fc
     hist["result"]["grit_h230"] = next(h for h in hist["steps"] if h["step"] == "grit_h230"
                                        and h["boundary_pb_tensile_pa"] == s_best)
-    # 5. verification, no refit
+    # 5. verification, no refit (the segment bend beside the grit runs when there are workers)
+    seg_run = _submit(_run, get_layout(VERIFY["segment_case"]), "bend", level_name, level, seed, _bar(progress))
     m = grit_mean("grit-h280", level_name, level)
     hist["result"]["grit_h280_n"] = m["mean_n"]
     hist["result"]["grit_h280"] = m
     log(f"[{level_name}] verification grit H=280: mean F_crit {m['mean_n']} N (lab {TARGETS['grit_h280_n']})")
-    seg = _run(get_layout(VERIFY["segment_case"]), "bend", level_name, level, seed, progress)
+    seg = seg_run.result()
     hist["result"]["segment"] = {
         "case": VERIFY["segment_case"], "trs_mpa": seg.trs_mpa, "lab_trs_mpa": VERIFY["segment_trs_mpa"],
         "paper_pfc2d_trs_mpa": VERIFY["segment_trs_paper_pfc2d_mpa"], "peak_force_n": seg.peak_force_n,
@@ -487,19 +537,24 @@ def calibrate_diamond(level_name: str, level: dict, seed: int = 0, tol: float = 
     return hist
 
 
+def _orientation_mean(case, level_name, level, seed):
+    from .virtual.grit_shear import orientation_mean
+    return orientation_mean(case, params=_doc({level_name: level}, {}), resolution=level_name, seed=seed,
+                            cache_dir=_CACHE["dir"])
+
+
 def grit_mean(case: str, level_name: str, level: dict, seeds=None) -> dict:
     """Mean grit-shear critical force of ``case`` over the six orientations and ``seeds`` (packings; None:
     :func:`grit_seeds` of the level); None if any run found no debonding. Per-seed, per-angle numbers
     kept, and the standard error over packings (:func:`dem.levels.packing_standard_error`)."""
     from .levels import packing_standard_error
-    from .virtual.grit_shear import orientation_mean
     seeds = grit_seeds(level_name) if seeds is None else tuple(seeds)
     per_seed = {}
-    for sd in seeds:
-        per_seed[str(sd)] = orientation_mean(case, params=_doc({level_name: level}, {}), resolution=level_name,
-                                             seed=sd, cache_dir=_CACHE["dir"])
+    runs = [_submit(_orientation_mean, case, level_name, level, sd) for sd in seeds]
+    for sd, fut in zip(seeds, runs):
+        per_seed[str(sd)] = fut.result()
         if per_seed[str(sd)]["mean_n"] is None:
-            break
+            break          # the mean is None: the later packings are not asked for (nor, serially, run)
     means = [v["mean_n"] for v in per_seed.values()]
     if any(m is None for m in means):
         return {"mean_n": None, "per_seed": per_seed}
@@ -530,7 +585,8 @@ DEFAULT_PACKINGS = {"coarse": 3, "default": 1, "fine": 1}
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
               structure: str = "pb_only", start_from: str | None = None, cache_dir="default",
-              only: str | None = None, fit_ucs: bool = False, packings: int | None = None) -> dict:
+              only: str | None = None, fit_ucs: bool = False, packings: int | None = None,
+              workers: int | None = None, scheduler: str | None = None) -> dict:
     """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
 
     If out_path already holds a file this calibration wrote, its levels not in ``resolutions`` are kept
@@ -540,7 +596,14 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     run cache that makes a rerun resume ("default": :func:`default_cache_dir`; None: no cache).
     only="diamond": run just the diamond step (Table 2) on levels the file already holds, keeping
     everything else of them. packings: the matrix fit's packings at every level calibrated (None: each
-    level's :data:`DEFAULT_PACKINGS`)."""
+    level's :data:`DEFAULT_PACKINGS`).
+
+    workers / scheduler: the runs that do not depend on each other (the packings of one iterate, the
+    grit packings, the verification segment beside the H = 280 um grit runs) go to dask.distributed:
+    a LocalCluster of ``workers`` single-thread processes, or the cluster at ``scheduler`` (an address
+    such as ``tcp://10.0.0.5:8786``). None / 1 and no scheduler: one process, one run after the other.
+    The fitted numbers do not depend on it (each run is the same deterministic function of its inputs;
+    tests/dem/test_calibrate_pool.py); the iterations of each step stay one after the other."""
     for lvl in resolutions:
         if lvl not in P.LEVELS:
             raise ValueError(f"resolutions: {lvl!r} unknown; allowed {list(P.LEVELS)}")
@@ -550,6 +613,13 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
         raise ValueError(f"only = {only!r}: allowed None (every step) or 'diamond'")
     if packings is not None:
         _check_packings(packings)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers = {workers!r}: allowed an integer >= 1 (worker processes of a local cluster)")
+    if scheduler is not None and workers not in (None, 1):
+        raise ValueError(f"workers = {workers!r} with scheduler = {scheduler!r}: allowed one of them (a "
+                         f"cluster's workers are its own)")
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+        raise ValueError(f"scheduler = {scheduler!r}: allowed an address such as 'tcp://host:8786'")
     per_level = {lvl: packings if packings is not None else DEFAULT_PACKINGS[lvl] for lvl in resolutions}
     old = _existing(out_path)
     if only == "diamond":
@@ -567,6 +637,16 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     levels, history, dates = {}, {}, {}
     run_cache = None if cache_dir is None else Path(default_cache_dir() if cache_dir == "default" else cache_dir)
     _CACHE["dir"] = run_cache
+    cluster = client = None
+    if scheduler is not None or (workers or 1) > 1:
+        from dask.distributed import Client, LocalCluster
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler)
+        _POOL["client"] = client
+        log(f"calibration runs on dask: {client}")
     try:
         for lvl in resolutions:
             if only == "diamond":
@@ -583,6 +663,11 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
     finally:
         _CACHE["dir"] = None
+        _POOL["client"] = None
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
     # the other levels are taken from the file as it is NOW (another calibration of another level may
     # have written it meanwhile), not as it was at the start
     now = _existing(out_path)
