@@ -401,38 +401,33 @@ def pair_codes(n: int, pi: np.ndarray, pj: np.ndarray):
 
 
 @njit(cache=True, inline="always")
-def particle_sum(p, bptr, bcode, bft, cptr, ccode, cft, has_contacts):
-    """(F_x, F_y, torque) on particle p: (its bonds' rows summed) + (its contacts' rows summed), each
-    sum in CSR order (:func:`particle_csr`)."""
+def rows_sum(p, ptr, code, ft):
+    """(F_x, F_y, torque) on particle p from its rows of ``ft`` (bond or contact force rows), summed in
+    CSR order (:func:`particle_csr`): the first particle of a pair takes -F and its moment column 2, the
+    second +F and column 3."""
     fx = 0.0
     fy = 0.0
     t = 0.0
-    for k in range(bptr[p], bptr[p + 1]):
-        c = bcode[k]
+    for k in range(ptr[p], ptr[p + 1]):
+        c = code[k]
         b = c >> 1
         if c & 1:
-            fx += bft[b, 0]
-            fy += bft[b, 1]
-            t += bft[b, 3]
+            fx += ft[b, 0]
+            fy += ft[b, 1]
+            t += ft[b, 3]
         else:
-            fx -= bft[b, 0]
-            fy -= bft[b, 1]
-            t += bft[b, 2]
+            fx -= ft[b, 0]
+            fy -= ft[b, 1]
+            t += ft[b, 2]
+    return fx, fy, t
+
+
+@njit(cache=True, inline="always")
+def particle_sum(p, bptr, bcode, bft, cptr, ccode, cft, has_contacts):
+    """(F_x, F_y, torque) on particle p: (its bonds' rows summed) + (its contacts' rows summed)."""
+    fx, fy, t = rows_sum(p, bptr, bcode, bft)
     if has_contacts:
-        gx = 0.0
-        gy = 0.0
-        u = 0.0
-        for k in range(cptr[p], cptr[p + 1]):
-            c = ccode[k]
-            q = c >> 1
-            if c & 1:
-                gx += cft[q, 0]
-                gy += cft[q, 1]
-                u += cft[q, 3]
-            else:
-                gx -= cft[q, 0]
-                gy -= cft[q, 1]
-                u += cft[q, 2]
+        gx, gy, u = rows_sum(p, cptr, ccode, cft)
         fx += gx
         fy += gy
         t += u
