@@ -145,9 +145,22 @@ def _submit(fn, *args):
 
 
 def _map(fn, arg_tuples):
-    """``[fn(*a) for a in arg_tuples]``, the runs side by side on the pool's workers if there is one."""
+    """``[fn(*a) for a in arg_tuples]``, the runs side by side on the pool's workers if there is one
+    (with a bar over the runs when the calibration shows progress: the workers' own bars are off)."""
     futures = [_submit(fn, *a) for a in arg_tuples]
+    _show_progress(futures, fn.__name__.strip("_"))
     return [f.result() for f in futures]
+
+
+def _show_progress(futures, label: str) -> None:
+    """A bar over futures on the pool's workers as they finish (nothing serially: each run has its own)."""
+    if _POOL["client"] is None or not _POOL.get("progress") or len(futures) < 2:
+        return
+    from dask.distributed import as_completed
+    from tqdm import tqdm
+    with tqdm(total=len(futures), desc=f"{label} on workers", unit="task") as bar:
+        for _ in as_completed(futures):
+            bar.update()
 
 
 def _bar(progress: bool) -> bool:
@@ -551,6 +564,7 @@ def grit_mean(case: str, level_name: str, level: dict, seeds=None) -> dict:
     seeds = grit_seeds(level_name) if seeds is None else tuple(seeds)
     per_seed = {}
     runs = [_submit(_orientation_mean, case, level_name, level, sd) for sd in seeds]
+    _show_progress(runs, f"{case} packings")
     for sd, fut in zip(seeds, runs):
         per_seed[str(sd)] = fut.result()
         if per_seed[str(sd)]["mean_n"] is None:
@@ -645,7 +659,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             client = Client(cluster)
         else:
             client = Client(scheduler)
-        _POOL["client"] = client
+        _POOL["client"], _POOL["progress"] = client, progress
         log(f"calibration runs on dask: {client}")
     try:
         for lvl in resolutions:
@@ -663,7 +677,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
     finally:
         _CACHE["dir"] = None
-        _POOL["client"] = None
+        _POOL["client"], _POOL["progress"] = None, False
         if client is not None:
             client.close()
         if cluster is not None:

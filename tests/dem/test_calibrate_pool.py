@@ -72,6 +72,13 @@ def test_grit_mean_on_two_worker_processes_equals_one_process(tmp_path):
     assert len(list(tmp_path.glob("grit_shear-*.json"))) == 12
 
 
+def test_runs_on_workers_show_one_bar_over_them(monkeypatch, thread_pool, capsys):
+    monkeypatch.setitem(C._POOL, "client", thread_pool)
+    monkeypatch.setitem(C._POOL, "progress", True)
+    assert C._map(pow, [(2, 3), (3, 2), (5, 1)]) == [8, 9, 5]
+    assert "pow on workers" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("kw, match", [
     ({"workers": 0}, "workers = 0: allowed an integer >= 1"),
     ({"workers": "2"}, "workers = '2'"),
