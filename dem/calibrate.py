@@ -108,7 +108,7 @@ def default_cache_dir() -> Path:
 
 #: where the calibration's independent runs go (set by :func:`calibrate`): None, this process, one run
 #: after the other; else a dask.distributed Client (a LocalCluster of worker processes, or a cluster)
-_POOL: dict = {"client": None}
+_POOL: dict = {"client": None, "progress": False}
 
 
 class _Deferred:
@@ -154,7 +154,7 @@ def _map(fn, arg_tuples):
 
 def _show_progress(futures, label: str) -> None:
     """A bar over futures on the pool's workers as they finish (nothing serially: each run has its own)."""
-    if _POOL["client"] is None or not _POOL.get("progress") or len(futures) < 2:
+    if _POOL["client"] is None or not _POOL["progress"] or len(futures) < 2:
         return
     from dask.distributed import as_completed
     from tqdm import tqdm
