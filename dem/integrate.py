@@ -242,6 +242,71 @@ kick_drift_ser, kick_drift = twin(_kick_drift)
 
 
 @njit(cache=True)
+def kick_drift_flat(v, x, f, inv_m, active, alpha, half_dt, dt, eb):
+    """The degrees of freedom of flat (contiguous 1D) arrays: the second half kick of step n,
+    the first half kick of step n+1 and the drift of each free one, as :func:`_kick_drift` does
+    them (the same operations, so the same bits); eb[q] = its damping work / half_dt (0 if not
+    free). Selects instead of the ``active`` branch and no running sum, so LLVM vectorises the
+    loop (4 doubles a ymm instruction here; the interleaved (n, 2) loop stays scalar). The loop runs
+    over range(len) of slices, not range(lo, hi): with an index that may be negative numba wraps it
+    round at every access, and the loop stays scalar."""
+    for q in range(v.shape[0]):
+        a = active[q] != 0
+        v0 = v[q]
+        va, d1 = _damped_kick(f[q], v0, alpha, half_dt, inv_m[q])
+        vb, d2 = _damped_kick(f[q], va, alpha, half_dt, inv_m[q])
+        x0 = x[q]
+        v[q] = vb if a else v0
+        x[q] = (x0 + dt * vb) if a else x0
+        eb[q] = (d1 + d2) if a else 0.0
+
+
+@njit(cache=True)
+def sum4(a):
+    """a.sum() with four running sums (independent chains: four times the throughput of one)."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    m = a.shape[0] // 4
+    for k in range(m):
+        s0 += a[4 * k]
+        s1 += a[4 * k + 1]
+        s2 += a[4 * k + 2]
+        s3 += a[4 * k + 3]
+    for k in range(4 * m, a.shape[0]):
+        s0 += a[k]
+    return (s0 + s1) + (s2 + s3)
+
+
+def _kick_drift_vec(v1, x1, f1, inv_m2, active2, w, th, tq, inv_i, active, alpha, half_dt, dt, eb2, eb1, nparts):
+    """:func:`_kick_drift` with two kicks on the flat views (v1, x1, f1 = v, x, f reshaped to 2n;
+    inv_m2, active2 = inv_m, active repeated twice), in ``nparts`` contiguous parts (the threads'):
+    the same new state bit for bit, the damping work summed in another order (per part, four
+    running sums) so equal to rounding. Returns the damping work."""
+    n2 = v1.shape[0]
+    n1 = w.shape[0]
+    damp = 0.0
+    for k in prange(nparts):
+        lo2 = n2 * k // nparts
+        hi2 = n2 * (k + 1) // nparts
+        lo1 = n1 * k // nparts
+        hi1 = n1 * (k + 1) // nparts
+        kick_drift_flat(v1[lo2:hi2], x1[lo2:hi2], f1[lo2:hi2], inv_m2[lo2:hi2], active2[lo2:hi2], alpha, half_dt,
+                        dt, eb2[lo2:hi2])
+        kick_drift_flat(w[lo1:hi1], th[lo1:hi1], tq[lo1:hi1], inv_i[lo1:hi1], active[lo1:hi1], alpha, half_dt,
+                        dt, eb1[lo1:hi1])
+        damp += sum4(eb2[lo2:hi2]) + sum4(eb1[lo1:hi1])
+    return damp * half_dt
+
+
+kick_drift_vec_ser, kick_drift_vec = twin(_kick_drift_vec)
+
+#: parts of the parallel vectorised kick (dealt out to the threads; 16 serves up to 16 threads)
+KICK_PARTS = 16
+
+
+@njit(cache=True)
 def add_contact_rows(ci, cj, cft, fc, tc, f, tq):
     """f, tq += each particle's contacts' sum, the sum taken in increasing contact order (that of
     the contact CSR, dem.bonds.particle_csr) into fc, tc, which are left zeroed: what
@@ -292,6 +357,20 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
     has_contacts = ci.shape[0] > 0
     fc = np.zeros((n, 2))        # the contacts' sums of the one-thread step (add_contact_rows)
     tc = np.zeros(n)
+    # the kick-drift of the steps in the middle of the chunk runs on flat views (kick_drift_vec)
+    v1 = v.reshape(2 * n)
+    x1 = x.reshape(2 * n)
+    f1 = f.reshape(2 * n)
+    inv_m2 = np.empty(2 * n)
+    active2 = np.empty(2 * n, active.dtype)
+    for p in range(n):
+        inv_m2[2 * p] = inv_m[p]
+        inv_m2[2 * p + 1] = inv_m[p]
+        active2[2 * p] = active[p]
+        active2[2 * p + 1] = active[p]
+    eb2 = np.empty(2 * n)
+    eb1 = np.empty(n)
+    nparts = KICK_PARTS if par else 1
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
     if par:
         acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
@@ -348,9 +427,11 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
             return s + 1
         # second half kick of this step, first half kick and drift of the next, in one pass
         if par:
-            acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, True)
+            acc[0] += kick_drift_vec(v1, x1, f1, inv_m2, active2, w, th, tq, inv_i, active, alpha, half_dt, dt,
+                                     eb2, eb1, nparts)
         else:
-            acc[0] += kick_drift_ser(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, True)
+            acc[0] += kick_drift_vec_ser(v1, x1, f1, inv_m2, active2, w, th, tq, inv_i, active, alpha, half_dt,
+                                         dt, eb2, eb1, 1)
         if has_clumps:
             acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
             acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)

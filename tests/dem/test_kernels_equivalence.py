@@ -70,9 +70,9 @@ def test_fast_step_bit_identical_to_reference(threads, params):
         assert np.array_equal(a, b), f"{name} differs: max |diff| {np.max(np.abs(a - b))}"
     assert np.array_equal(ref.wsum, fast.wsum)
     assert ref.acc[1] == fast.acc[1]                                     # wall work
-    assert fast.acc[0] == pytest.approx(ref.acc[0], rel=1e-12)           # damping work (a sum, reordered on 2 threads)
-    if threads == 1:
-        assert ref.acc[0] == fast.acc[0]
+    # damping work: a sum over particles and steps that the fast step takes in another order (on two
+    # threads per thread; the vectorised kick per part with four running sums), so equal to rounding
+    assert fast.acc[0] == pytest.approx(ref.acc[0], rel=1e-12)
 
 
 def test_fast_step_repeats_bit_identically():
