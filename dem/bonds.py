@@ -395,9 +395,10 @@ bond_pass, bond_pass_par = twin(_bond_pass)
 
 
 def pair_codes(n: int, pi: np.ndarray, pj: np.ndarray):
-    """:func:`particle_csr` in one int32 array: (ptr (n+1) int64, 2 * pair + side)."""
+    """:func:`particle_csr` in one uint32 array: (ptr (n+1) int64, 2 * pair + side); unsigned, so
+    that the pair index ``code >> 1`` is never wrapped round (see dem.engine, the narrow copies)."""
     ptr, pair, side = particle_csr(n, pi, pj)
-    return ptr, (2 * pair + side).astype(np.int32)
+    return ptr, (2 * pair + side).astype(np.uint32)
 
 
 @njit(cache=True, inline="always")

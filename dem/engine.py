@@ -113,11 +113,13 @@ class Simulation:
         self.bforce = self.bft[:, 0:2]
         self.btorque = self.bft[:, 2:4]
         # what the step reads per bond, fixed for the run: d0 and the stiffnesses (dem.bonds.bond_constants),
-        # narrow index copies (int32 indices, int8 families: less memory traffic per bond)
+        # narrow index copies (32-bit indices, 8-bit families: less memory traffic per bond), unsigned:
+        # numba wraps a signed index round (i < 0 -> i + n) at every access, an unsigned one it does not
+        # (the one-thread bond pass 141-148 -> 127 us on the coarse segment)
         self.bk = bond_constants(self.r, self.bi, self.bj, self.bfam, self.bd0, self.table)
-        self._bi32 = self.bi.astype(np.int32)
-        self._bj32 = self.bj.astype(np.int32)
-        self._bfam8 = self.bfam.astype(np.int8)
+        self._bi32 = self.bi.astype(np.uint32)
+        self._bj32 = self.bj.astype(np.uint32)
+        self._bfam8 = self.bfam.astype(np.uint8)
         self.brk_step = -np.ones(nb, np.int64)
         self.brk_mode = np.zeros(nb, np.int64)
         self.brk_xy = np.zeros((nb, 2))
