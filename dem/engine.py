@@ -125,6 +125,7 @@ class Simulation:
         self.brk_xy = np.zeros((nb, 2))
         self.released = np.zeros(nb)
         self.bptr, self.bcode = pair_codes(n, self.bi, self.bj)
+        self._bptr_u = self.bptr.astype(np.uint64)      # unsigned for the step's gather (as the narrow copies)
         self.bpair, self.bside = self.bcode.astype(np.int64) >> 1, self.bcode.astype(np.int64) & 1
         # clumps
         nc = len(model.clump_grain)
@@ -231,6 +232,7 @@ class Simulation:
         self.ci, self.cj, self.cfs, self.cptr_i = find_pairs(self.x, self.r, self.skin, self.body, self.bptr,
                                                              self.bpair, self.bi, self.bj, old_ptr, old_j, old_fs)
         self.cptr, self.ccode = pair_codes(self.n, self.ci, self.cj)
+        self._cptr_u = self.cptr.astype(np.uint64)
         self.cft = np.zeros((len(self.ci), 4))
         self.wptr, self.widx = wall_candidates_nb(self.x, self.r, self.wtype, self.wgeo, float(margin))
         if self._wall_only:
@@ -280,8 +282,8 @@ class Simulation:
                           self.x, self.v, self.th, self.w, self.r, self.inv_m, self.inv_i, self.active, self.pfam,
                           self._bi32, self._bj32, self._bfam8, self.bk, self.pb_ok, self.cb_ok, self.pb_fs,
                           self.pb_m, self.c_fs, self.table, self.bft, self.brk_step, self.brk_mode,
-                          self.brk_xy, self.released, self.bptr, self.bcode,
-                          self.ci, self.cj, self.cfs, self.cft, self.cptr, self.ccode,
+                          self.brk_xy, self.released, self._bptr_u, self.bcode,
+                          self.ci, self.cj, self.cfs, self.cft, self._cptr_u, self.ccode,
                           self.wtype, self.wgeo, self.wvel, self.wkn, self.wptr, self.widx, self.wforce,
                           self.cx, self.cv, self.cth, self.cw, self.c_inv_m, self.c_inv_i, self.cptr_c, self.cmem,
                           self.crel, self.f, self.tq, self.x_ref, self.acc, self.wsum)
