@@ -227,16 +227,35 @@ class Simulation:
         self.w[self.fixed_mask] = 0.0
 
     # --------------------------------------------------------------- stepping
+    #: keep the contact list across chunks while it is valid (see :meth:`_list_valid`); False rebuilds
+    #: it at every chunk, as the reference step does (tests/dem/test_kernels_equivalence.py)
+    list_reuse = True
+
+    def _list_valid(self) -> bool:
+        """Whether the contact list still holds every pair that can touch: it was built with every
+        pair closer than the skin, so it does while no particle has moved half the skin since
+        (the Verlet-list criterion ``advance`` stops a chunk on). A list kept holds pairs that a
+        new one would drop: they have moved apart, so their rows are zero and their shear force is
+        reset, and the particles' force sums are the same (up to the sign of a zero)."""
+        if not (self.list_reuse and getattr(self, "_list_built", False)):
+            return False
+        d2 = (self.x[:, 0] - self.x_ref[:, 0]) ** 2 + (self.x[:, 1] - self.x_ref[:, 1]) ** 2
+        return bool(d2.max(initial=0.0) < (0.5 * self.skin) ** 2)
+
+    def _rebuild_walls(self, margin):
+        self.wptr, self.widx = wall_candidates_nb(self.x, self.r, self.wtype, self.wgeo, float(margin))
+        if self._wall_only:
+            self._apply_wall_masks()
+
     def _rebuild(self, margin):
+        self._list_built = True
         old_ptr, old_j, old_fs = self.cptr_i, self.cj, self.cfs
         self.ci, self.cj, self.cfs, self.cptr_i = find_pairs(self.x, self.r, self.skin, self.body, self.bptr,
                                                              self.bpair, self.bi, self.bj, old_ptr, old_j, old_fs)
         self.cptr, self.ccode = pair_codes(self.n, self.ci, self.cj)
         self._cptr_u = self.cptr.astype(np.uint64)
         self.cft = np.zeros((len(self.ci), 4))
-        self.wptr, self.widx = wall_candidates_nb(self.x, self.r, self.wtype, self.wgeo, float(margin))
-        if self._wall_only:
-            self._apply_wall_masks()
+        self._rebuild_walls(margin)
         self.x_ref = self.x.copy()
 
     def restrict_wall(self, k: int, particles) -> None:
@@ -277,7 +296,11 @@ class Simulation:
         while done < nsteps:
             k = min(chunk, nsteps - done)
             wall_travel = float(np.max(np.abs(self.wvel)) * k * self.dt) if len(self.wvel) else 0.0
-            self._rebuild(margin=self.skin + wall_travel)
+            # the walls' candidates every chunk (they move); the contact list when it is no longer valid
+            if self._list_valid():
+                self._rebuild_walls(margin=self.skin + wall_travel)
+            else:
+                self._rebuild(margin=self.skin + wall_travel)
             got = advance(k, self.dt, self.alpha, self.step, 0.5 * self.skin, self.threads > 1,
                           self.x, self.v, self.th, self.w, self.r, self.inv_m, self.inv_i, self.active, self.pfam,
                           self._bi32, self._bj32, self._bfam8, self.bk, self.pb_ok, self.cb_ok, self.pb_fs,

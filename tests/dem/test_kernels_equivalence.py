@@ -54,6 +54,7 @@ def test_fast_step_bit_identical_to_reference(threads, params):
     ref = _violent(params=params)
     fast = _violent(params=params)
     fast.threads = threads
+    fast.list_reuse = False                       # the reference rebuilds the contact list every chunk
     nsteps = 1500
     before = numba.get_num_threads()
     numba.set_num_threads(1)                      # the reference on one thread: its damping sum in order
@@ -83,3 +84,39 @@ def test_fast_step_repeats_bit_identically():
     for name in STATE:
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
+
+
+@pytest.mark.parametrize("params", ["starting", "shipped"])
+def test_keeping_a_valid_contact_list_changes_no_particle(params):
+    """The engine keeps the contact list across chunks while no particle has moved half the skin
+    (Simulation.list_reuse): every particle, bond and wall state is the same as with a rebuild at
+    every chunk, bit for bit; only the list itself (pairs that moved apart, kept) differs. On a
+    quieter run than the violent one, so that lists are kept at all."""
+    runs = []
+    for reuse in (True, False):
+        sim = _violent(params=params)
+        sim.v[:] *= 1e-3
+        sim.w[:] *= 1e-3
+        sim.cv[:] *= 1e-3
+        sim.wvel[:] *= 0.05
+        sim.list_reuse = reuse
+        builds = []
+        rebuild = sim._rebuild
+        sim._rebuild = lambda margin, _r=rebuild: (builds.append(sim.step), _r(margin))
+        sim.run_steps(3000, chunk=100)
+        runs.append((sim, len(builds)))
+    (kept, n_kept), (fresh, n_fresh) = runs
+    assert n_fresh >= 30 and n_kept < n_fresh / 2, (n_kept, n_fresh)      # 30 chunks (and early stops)
+    for name in STATE:
+        if name in ("ci", "cj", "cfs"):
+            continue
+        assert np.array_equal(getattr(kept, name), getattr(fresh, name)), name
+    assert kept.acc[1] == fresh.acc[1]                                   # wall work
+    # damping work: the chunks end at other steps (early stops), so its sum runs in another order
+    assert kept.acc[0] == pytest.approx(fresh.acc[0], rel=1e-12)
+    # the touching pairs and their shear forces are the same
+    def touching(sim):
+        d = np.hypot(*(sim.x[sim.cj] - sim.x[sim.ci]).T)
+        on = d < sim.r[sim.ci] + sim.r[sim.cj]
+        return {(int(i), int(j)): fs for i, j, fs in zip(sim.ci[on], sim.cj[on], sim.cfs[on])}
+    assert touching(kept) == touching(fresh) and len(touching(fresh)) > 0
