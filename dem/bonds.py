@@ -412,14 +412,13 @@ def rows_sum(p, ptr, code, ft):
     for k in range(ptr[p], ptr[p + 1]):
         c = code[k]
         b = c >> 1
-        if c & 1:
-            fx += ft[b, 0]
-            fy += ft[b, 1]
-            t += ft[b, 3]
-        else:
-            fx -= ft[b, 0]
-            fy -= ft[b, 1]
-            t += ft[b, 2]
+        sd = c & 1
+        # without a branch on the side (a coin toss for the predictor): x + (+1 a) is x + a and
+        # x + (-1 a) is x - a exactly, and the side picks the torque column
+        sg = 2.0 * sd - 1.0
+        fx += sg * ft[b, 0]
+        fy += sg * ft[b, 1]
+        t += ft[b, 2 + sd]
     return fx, fy, t
 
 
