@@ -342,8 +342,10 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
     has moved half_skin since the contact list was built, or a position is not finite.
 
     The same steps, operation for operation, as :func:`advance_reference` (bit-identical
-    results); the fast kernels of dem.bonds / dem.contacts (per-bond constants ``bk``, one
-    (nb, 4) output row per bond ``bft`` and per contact ``cft``, one gather pass). ``par``
+    state; only the damping work, a diagnostic sum, is added up in another order: the
+    vectorised kick, :func:`_kick_drift_vec`); the fast kernels of dem.bonds / dem.contacts
+    (per-bond constants ``bk``, one (nb, 4) output row per bond ``bft`` and per contact
+    ``cft``, one gather pass). ``par``
     selects the ``parallel=True`` twins (a parallel region costs a fork/join even on one thread).
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
