@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit, prange
 
 from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass, bond_pass_par, contact_stiffness,
-                    gather, gather_all, gather_all_par, parallel_bond_geometry, twin)
+                    gather, gather_all_par, parallel_bond_geometry, twin)
 from .contacts import contact_forces, contact_pass, contact_pass_par, wall_forces
 
 
