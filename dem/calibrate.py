@@ -655,7 +655,13 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
     if scheduler is not None or (workers or 1) > 1:
         from dask.distributed import Client, LocalCluster
         if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            import dask
+            # no heartbeat deadline: a run holds its worker for up to an hour, and a worker paused or starved
+            # on a loaded machine for longer than dask's default 5 minutes would be restarted and its run
+            # begun again from its last checkpoint (seen on this 2-core machine with SIGSTOPped workers)
+            with dask.config.set({"distributed.scheduler.worker-ttl": None}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
             client = Client(cluster)
         else:
             client = Client(scheduler)
