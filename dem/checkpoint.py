@@ -81,8 +81,14 @@ class Checkpoint:
             warnings.warn(f"checkpoint {self.path}: belongs to another run (key {doc.get('key') if isinstance(doc, dict) else '?'}"
                           f", this run {self.key}); starting afresh and overwriting it", stacklevel=2)
             return None
+        threads = sim.__dict__.get("threads")
         sim.__dict__.clear()
         sim.__dict__.update(doc["sim"])
+        if threads is not None:
+            # the thread count is this process's (DTRS_DEM_THREADS), not the saving one's: a run saved on
+            # two threads and resumed where numba has one failed in numba.set_num_threads; the state does
+            # not depend on it (bit-identical across thread counts, tests/dem/test_kernels_equivalence.py)
+            sim.threads = threads
         self.resumed_step = int(sim.step)
         self.wall_before_s = float(doc["wall_s"])
         print(f"dem: resuming from {self.path} at step {self.resumed_step:,} "
