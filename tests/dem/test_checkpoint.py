@@ -74,27 +74,14 @@ def test_compression_killed_after_failure_began_resumes_to_the_same_record(tmp_p
     assert pvd.count("<DataSet") == len(list(out.glob("dem_compression_particles_*.vtp")))
 
 
-def test_bend_resumes_from_a_run_cache_checkpoint(tmp_path, monkeypatch):
-    """The calibration's path: a run cache. An elastic stretch of the coarse bar, killed, rerun."""
-    proto = BendProtocol(max_travel_mm=0.01)
-    ref = run("matrix", test="bend", progress=False, vtk=False, protocol=proto, checkpoint=None)
-    monkeypatch.setenv("DTRS_CHECKPOINT_S", "0")
-    restore = _kill_after(monkeypatch, 20)
-    with pytest.raises(Killed):
-        run("matrix", test="bend", progress=False, protocol=proto, cache_dir=tmp_path)
-    assert len(list(tmp_path.glob("bend-*.checkpoint.pkl"))) == 1
-    restore()
-    rec = run("matrix", test="bend", progress=False, protocol=proto, cache_dir=tmp_path)
-    _same_record(rec, ref)
-    assert rec.extra["checkpoint"]["resumed_from_step"] == 19 * proto.record_every
-    assert list(tmp_path.glob("*.checkpoint.pkl")) == []
-    assert len(list(tmp_path.glob("bend-*.json"))) == 1
+@pytest.mark.parametrize("saved_threads", [None, "more"])
+def test_bend_resumes_from_a_run_cache_checkpoint(tmp_path, monkeypatch, saved_threads):
+    """The calibration's path: a run cache. An elastic stretch of the coarse bar, killed, rerun.
 
-
-def test_a_checkpoint_saved_with_more_threads_resumes_on_this_process_threads(tmp_path, monkeypatch):
-    """A run saved on more threads than this process's numba has (a calibration paused on two threads
-    and resumed on one) goes on with this process's thread count: the same record. Before the fix it
-    stopped in numba.set_num_threads ("The number of threads must be between 1 and 1")."""
+    saved_threads="more": the checkpoint says it was saved on more threads than this process's numba
+    has (a calibration paused on two threads and resumed on one); the run goes on with this process's
+    thread count, to the same record. Before the fix it stopped in numba.set_num_threads ("The number
+    of threads must be between 1 and 1")."""
     import numba
     proto = BendProtocol(max_travel_mm=0.01)
     ref = run("matrix", test="bend", progress=False, vtk=False, protocol=proto, checkpoint=None)
@@ -102,15 +89,18 @@ def test_a_checkpoint_saved_with_more_threads_resumes_on_this_process_threads(tm
     restore = _kill_after(monkeypatch, 20)
     with pytest.raises(Killed):
         run("matrix", test="bend", progress=False, protocol=proto, cache_dir=tmp_path)
-    restore()
     (ck,) = tmp_path.glob("bend-*.checkpoint.pkl")
-    doc = pickle.loads(ck.read_bytes())
-    doc["sim"]["threads"] = numba.config.NUMBA_NUM_THREADS + 1
-    ck.write_bytes(pickle.dumps(doc))
+    restore()
+    if saved_threads == "more":
+        doc = pickle.loads(ck.read_bytes())
+        doc["sim"]["threads"] = numba.config.NUMBA_NUM_THREADS + 1
+        ck.write_bytes(pickle.dumps(doc))
     rec = run("matrix", test="bend", progress=False, protocol=proto, cache_dir=tmp_path)
     _same_record(rec, ref)
     assert rec.extra["checkpoint"]["resumed_from_step"] == 19 * proto.record_every
     assert rec.extra["threads"] <= numba.config.NUMBA_NUM_THREADS
+    assert list(tmp_path.glob("*.checkpoint.pkl")) == []
+    assert len(list(tmp_path.glob("bend-*.json"))) == 1
 
 
 def test_a_checkpoint_of_another_run_is_ignored_with_a_warning(tmp_path, monkeypatch):
