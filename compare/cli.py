@@ -158,9 +158,10 @@ def cmd_sweep(args) -> int:
     return 1 if any(it.status == "failed" for it in items) else 0
 
 
-#: DEM packings of ``dtrs compare`` by level: at coarse the bar's TRS scatters by +-27 % between packings
-#: (docs/dem.md, Refinement), at default its modulus by 1.9 % (a default bend takes 10-17 min)
-COMPARE_PACKINGS = {"coarse": 3}
+#: DEM packings of ``dtrs compare`` by level: the matrix bar's TRS scatters by +-27 % between packings at
+#: coarse and +-26 % at default (its modulus by 1.9 %; docs/dem.md, Results per level), so both run three, as
+#: their calibrations do; fine one (a fine bend takes about an hour on two threads)
+COMPARE_PACKINGS = {"coarse": 3, "default": 3}
 
 
 def cmd_compare(args) -> int:
@@ -315,8 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--out", metavar="DIR", default="out/compare", help="default: out/compare")
     p_cmp.add_argument("--packings", type=int, default=None, metavar="N",
                        help="run the DEM on N packings (seeds 0 .. N-1) and report means and their spread; "
-                            "the FEM runs once. Default 3 at coarse (one coarse packing is one draw: the "
-                            "matrix bar's TRS scatters by about +-27 %% between packings), 1 at the finer levels")
+                            "the FEM runs once. Default 3 at coarse and default (one packing is one draw: the "
+                            "matrix bar's TRS scatters by about +-26 %% between packings), 1 at fine")
     p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")

@@ -38,7 +38,7 @@ GRIT_CASES = ("grit-h230", "grit-h280")
 #: packings per solver: the DEM's critical force depends on which boundary bonds the packing puts
 #: where the tool pulls (at coarse the packings' means scatter with a std of 14 N, docs/dem.md, Grit
 #: shear), so it is averaged over the packings its calibration uses at that level
-#: (:data:`dem.calibrate.GRIT_PACKINGS`: twelve at coarse, three at default and fine); the FEM has no packing.
+#: (:data:`dem.calibrate.GRIT_PACKINGS`: twelve at coarse and default, three at fine); the FEM has no packing.
 def default_seeds(resolution: str) -> dict:
     from dem.calibrate import grit_seeds
     return {"dem": grit_seeds(resolution), "fem": (0,)}

@@ -45,7 +45,7 @@ travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/dem.md).
    of 8 N; docs/dem.md, Grit shear, has the per-angle, per-packing numbers).
 
 The matrix steps 1-2 run on ``DEFAULT_PACKINGS`` of the level (three at
-coarse) unless ``packings`` says otherwise: their readings are means over
+coarse and default) unless ``packings`` says otherwise: their readings are means over
 the packings.
 5. **Verification**, no refit: the same mean at H = 280 um, and the Table 5
    segment (``verify-30-40-c50``, lab TRS 786 MPa, the paper's PFC2D 743).
@@ -80,7 +80,7 @@ VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment
 #: the independent draw: at coarse the packings' means scatter with a std of 14 N (12 packings, 2026-12-14),
 #: so three give a standard error of 8 N (11 % of the 70.5 N target) and twelve 4 N (docs/dem.md, Grit
 #: shear); a default grit run costs about 4 x a coarse one, a fine one 16 x
-GRIT_PACKINGS = {"coarse": 12, "default": 3, "fine": 3}
+GRIT_PACKINGS = {"coarse": 12, "default": 12, "fine": 3}
 
 
 def grit_seeds(level_name: str) -> tuple[int, ...]:
@@ -594,7 +594,7 @@ def _existing(out_path) -> dict | None:
 #: packings the matrix bar's E and TRS are fitted on, by level, when ``packings`` is not given (what the
 #: shipped file used): at coarse the bar's TRS scatters by +-27 % between packings and seed 0 is the
 #: weakest of three (docs/dem.md, Refinement); at default the bending reading scatters by 1.9 %
-DEFAULT_PACKINGS = {"coarse": 3, "default": 1, "fine": 1}
+DEFAULT_PACKINGS = {"coarse": 3, "default": 3, "fine": 1}
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
@@ -699,14 +699,26 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
                 dates[lvl] = now["provenance"].get("level_dates_utc", {}).get(lvl, now["provenance"].get("date_utc"))
                 log(f"[{lvl}] kept from {out_path}")
     levels = {lvl: levels[lvl] for lvl in P.LEVELS if lvl in levels}
+    # the per-level provenance of the levels kept, as the file had it (the 16:05 default calibration of
+    # 2026-12-14 wrote only its own level's packings and grit seeds, dropping coarse's)
+    kept = now["provenance"] if now is not None else {}
+    matrix_packings, seeds_used = {}, {}
+    for lvl in levels:
+        if lvl in resolutions:
+            matrix_packings[lvl], seeds_used[lvl] = per_level[lvl], list(grit_seeds(lvl))
+        else:
+            if lvl in (kept.get("matrix_packings") or {}):
+                matrix_packings[lvl] = kept["matrix_packings"][lvl]
+            if lvl in (kept.get("grit_seeds") or {}):
+                seeds_used[lvl] = kept["grit_seeds"][lvl]
     from .api import _versions
     provenance = {
         "written_by": "dem.calibrate.calibrate", "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "level_dates_utc": dates, "run_cache": None if run_cache is None else str(run_cache),
-        "seed": seed, "matrix_packings": per_level, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
+        "seed": seed, "matrix_packings": matrix_packings, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
         "uncalibrated": {f"{lvl}.diamond": "Table 4 starting values; grains are rigid clumps in the default grain "
                                            "model" for lvl in levels if "diamond" not in (history.get(lvl) or {})},
-        "verification_targets": VERIFY, "grit_seeds": {lvl: list(grit_seeds(lvl)) for lvl in resolutions},
+        "verification_targets": VERIFY, "grit_seeds": seeds_used,
         "source": "Chen et al. 2018 Tables 1-4 (targets, starting values); Potyondy & Cundall 2004 (model)",
     }
     doc = _doc(levels, provenance)

@@ -30,11 +30,12 @@ from numba import njit
 # 0.190 against 0.181, coordination 4.23 against 4.32): a softer bar, not a finer one (docs/dem.md,
 # Packing). Hence 40,000 at fine. At coarse the bar's seeds 1 and 2 need 22,518 and 11,581 sweeps (seed 0:
 # 5,703) and several grit boxes more than 8,000 too, so the multi-packing fit (dtrs calibrate dem --packings 3)
-# runs on 40,000 there as well; default keeps 8,000, the packings its shipped calibration was made on.
+# runs on 40,000 there as well, and so does default since its three-packing calibration (2026-12-14
+# 16:05; its one-packing level before had been made on 8,000).
 DEFAULT_MAX_SWEEPS = 8000
 RESOLUTIONS = {
     "coarse": dict(mean_radius_mm=0.10, radius_ratio=1.66, max_sweeps=40000),
-    "default": dict(mean_radius_mm=0.05, radius_ratio=1.66, max_sweeps=DEFAULT_MAX_SWEEPS),
+    "default": dict(mean_radius_mm=0.05, radius_ratio=1.66, max_sweeps=40000),
     "fine": dict(mean_radius_mm=0.025, radius_ratio=1.66, max_sweeps=40000),
 }
 SOLID_FRACTION = 0.82    # disc area / box area (2D random close packing is about 0.84)

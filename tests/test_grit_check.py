@@ -59,4 +59,5 @@ def test_summarise_without_forces():
 def test_the_dem_grit_check_runs_the_packings_its_calibration_used():
     from dem.calibrate import GRIT_PACKINGS
     assert default_seeds("coarse") == {"dem": tuple(range(GRIT_PACKINGS["coarse"])), "fem": (0,)}
-    assert len(default_seeds("coarse")["dem"]) == 12 and default_seeds("default")["dem"] == (0, 1, 2)
+    assert len(default_seeds("coarse")["dem"]) == 12 and len(default_seeds("default")["dem"]) == 12
+    assert default_seeds("fine")["dem"] == (0, 1, 2)

@@ -118,6 +118,10 @@ def test_calibrate_uses_each_levels_default_packings(monkeypatch, tmp_path):
     assert doc["provenance"]["matrix_packings"] == seen
     C.calibrate(tmp_path / "q.json", resolutions=("coarse",), log=lambda *a: None, cache_dir=None, packings=2)
     assert seen["coarse"] == 2
+    # a level calibrated into a file that has another keeps the other's packings and grit seeds
+    doc = C.calibrate(tmp_path / "q.json", resolutions=("default",), log=lambda *a: None, cache_dir=None)
+    assert doc["provenance"]["matrix_packings"] == {"coarse": 2, "default": C.DEFAULT_PACKINGS["default"]}
+    assert doc["provenance"]["grit_seeds"] == {lvl: list(C.grit_seeds(lvl)) for lvl in ("coarse", "default")}
 
 
 def test_grit_mean_runs_the_levels_packings_and_reports_their_standard_error(monkeypatch):
@@ -140,5 +144,5 @@ def test_grit_mean_runs_the_levels_packings_and_reports_their_standard_error(mon
     assert m["mean_n"] == pytest.approx(means.mean())
     assert m["standard_error_over_packings_n"] == pytest.approx(means.std(ddof=1) / np.sqrt(12))
     seen.clear()
-    C.grit_mean("grit-h230", "default", C.start_level("pb_only"))
-    assert seen == [0, 1, 2]
+    C.grit_mean("grit-h230", "fine", C.start_level("pb_only"))
+    assert seen == list(range(C.GRIT_PACKINGS["fine"])) == [0, 1, 2]

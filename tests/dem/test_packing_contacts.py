@@ -21,13 +21,14 @@ def test_packing_reproducible_by_seed_and_seed_matters():
 def test_packing_steps_down_only_when_the_sweeps_run_out():
     """A box that needs more Gauss-Seidel sweeps than allowed is packed looser (the solid fraction steps
     down by 0.01), which is why the fine level allows more sweeps (dem.packing.RESOLUTIONS): measured, the
-    6 x 6 mm coarse box converges at 0.82 in 7,503 sweeps (910 discs) and steps down with 2,000."""
+    6 x 6 mm coarse box converges at 0.82 in 7,503 sweeps (910 discs) and steps down with 2,000; the
+    coarse bar's seed 1 needs 22,518 (the most measured, dem/packing.py), which every level allows."""
     from dem.packing import RESOLUTIONS
     full = pack_box(6e-3, 6e-3, 1e-4, 1.66, seed=0)
     short = pack_box(6e-3, 6e-3, 1e-4, 1.66, seed=0, max_iter=2000)
     assert len(full.r) == 910 and full.iterations == 7503
     assert len(short.r) < len(full.r)
-    assert RESOLUTIONS["fine"]["max_sweeps"] > RESOLUTIONS["default"]["max_sweeps"]
+    assert all(level["max_sweeps"] > 22518 for level in RESOLUTIONS.values())
 
 
 def test_packing_quality_coarse_bar():
