@@ -79,7 +79,8 @@ VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment
 #: packings (seeds) the grit-shear mean runs over, each at the six orientations, by level. The packing is
 #: the independent draw: at coarse the packings' means scatter with a std of 14 N (12 packings, 2026-12-14),
 #: so three give a standard error of 8 N (11 % of the 70.5 N target) and twelve 4 N (docs/dem.md, Grit
-#: shear); a default grit run costs about 4 x a coarse one, a fine one 16 x
+#: shear); a default grit run costs about 4 x a coarse one (twelve packings on two workers: 72 runs an iterate
+#: in about 4 minutes), a fine one 16 x
 GRIT_PACKINGS = {"coarse": 12, "default": 12, "fine": 3}
 
 
@@ -593,7 +594,8 @@ def _existing(out_path) -> dict | None:
 
 #: packings the matrix bar's E and TRS are fitted on, by level, when ``packings`` is not given (what the
 #: shipped file used): at coarse the bar's TRS scatters by +-27 % between packings and seed 0 is the
-#: weakest of three (docs/dem.md, Refinement); at default the bending reading scatters by 1.9 %
+#: weakest of three (docs/dem.md, Refinement); at default the bending stiffness scatters by 1.9 % but the TRS
+#: by +-26 % (three packings, 2026-12-14 16:05: 929 / 1463 / 972 MPa), so default is fitted on three as well
 DEFAULT_PACKINGS = {"coarse": 3, "default": 3, "fine": 1}
 
 
