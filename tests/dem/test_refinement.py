@@ -35,11 +35,12 @@ def _converges(values):
 
 @pytest.mark.parametrize("level", LEVELS)
 def test_each_level_meets_its_fitted_targets(level):
-    res = _history()[level]["result"]
+    hist = _history()[level]
+    res = hist["result"]
     assert res["e_app_pin_travel_elastic_gpa"] == pytest.approx(C.TARGETS["e_gpa"], rel=C.E_TOL)
     assert res["trs_mpa"] == pytest.approx(C.TARGETS["trs_mpa"], rel=0.02)
     assert res["grit_h230_n"] == pytest.approx(C.TARGETS["grit_h230_n"], rel=0.02)
-    dia = _history()[level]["diamond"]["result"]
+    dia = hist["diamond"]["result"]
     assert dia["e_gpa"] == pytest.approx(C.DIAMOND_TARGETS["e_gpa"], rel=0.01)    # E fitted to half the tolerance
     assert dia["nu"] == pytest.approx(C.DIAMOND_TARGETS["nu"], rel=0.02)
     assert dia["ucs_mpa"] == pytest.approx(C.DIAMOND_TARGETS["ucs_mpa"], rel=0.02)
