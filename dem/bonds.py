@@ -259,9 +259,8 @@ def gather(n, ptr, pair, side, pforce, ptorque, f, tq, add):
 # bit-identical, tests/dem/test_kernels_equivalence.py), with what does not change during a run
 # computed once per bond (d0 and the two stiffnesses that need a division by r_A + r_B; the shear
 # ones are one more division each, cheaper than streaming them from memory), narrower index
-# types, one (nb, 4) output row per bond and one gather pass over particles for bonds and contacts.
-# Each has a serial and a ``parallel=True`` twin (:func:`twin`): a parallel region costs a
-# fork/join even on one thread, so one-thread runs take the serial one.
+# types and the law on scalars (:func:`bond_law`), which the one-thread pass (:func:`_bond_pass`)
+# and the threads' owned step (dem.owned) both inline.
 K_D0, K_KN, K_KNB = range(3)
 
 
@@ -300,9 +299,75 @@ def bond_constants(r, bi, bj, bfam, bd0, table):
     return out
 
 
+@njit(cache=True, inline="always")
+def bond_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, d0, kn, knb,
+             knks, mu, cbsig, cbtau, lam, pbknks, pbsig, pbtau, pb, bonded, cfs0, pbfs0, pbm0):
+    """One bond's step on scalars only (what :func:`bond_update` does, operation for operation, with
+    the per-bond constants d0, k_n, k_n of the parallel bond of :func:`bond_constants` and the
+    family's table values): the bond law of the step's kernels (:func:`_bond_pass`,
+    dem.owned). Scalars in and out, so a serial loop that inlines it pays no reference counting.
+
+    pb, bonded: whether the parallel bond and the contact bond are intact before the step; cfs0,
+    pbfs0, pbm0: the contact's shear force and the parallel bond's shear force and moment before.
+    Returns (F_x on B, F_y on B, torque on A, torque on B, contact shear force, parallel bond intact,
+    contact bond intact, parallel bond shear force, moment, break mode of the last part that broke
+    (MODE_NONE if none), energy released by the contact bond breaking, by the parallel bond breaking,
+    whether the bond stopped carrying tension this step, n_x, n_y)."""
+    d, nx, ny, dus, dth = pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt)
+    gap = d - d0
+    had_tension = pb or bonded
+    mode = 0
+    rel_cb = 0.0
+    rel_pb = 0.0
+    # x / 1.0 == x exactly: skip the division when the ratio is 1 (it is in every parameter
+    # file so far), bit-identical either way
+    ks = kn if knks == 1.0 else kn / knks
+    fnc, fsc, slipped = contact_force(kn, ks, mu, gap, cfs0, dus, bonded)
+    if bonded:
+        a_cb = 2.0 * min(ra, rb)
+        if fnc >= cbsig * a_cb or abs(fsc) >= cbtau * a_cb:
+            mode = MODE_CB_TENSION if fnc >= cbsig * a_cb else MODE_CB_SHEAR
+            e_before = 0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks
+            bonded = False
+            fnc, fsc, slipped = contact_force(kn, ks, mu, gap, cfs0, dus, False)
+            rel_cb = e_before - (0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks)
+    fnp = 0.0
+    fsp = 0.0
+    mp = 0.0
+    pbfs = pbfs0
+    pbm = pbm0
+    if pb:
+        # only area, inertia, radius are used here (the same expressions as the reference)
+        rad = lam * min(ra, rb)
+        area = 2.0 * rad
+        inertia = 2.0 / 3.0 * rad**3
+        kna = knb * area
+        ksa = (knb if pbknks == 1.0 else knb / pbknks) * area
+        kni = knb * inertia
+        fnp = kna * gap
+        fsp = pbfs0 - ksa * dus
+        mp = pbm0 - kni * dth
+        sig = fnp / area + abs(mp) * rad / inertia
+        tau = abs(fsp) / area
+        if sig >= pbsig or tau >= pbtau:
+            mode = MODE_PB_TENSION if sig >= pbsig else MODE_PB_SHEAR
+            rel_pb = 0.5 * fnp * fnp / kna + 0.5 * fsp * fsp / ksa + 0.5 * mp * mp / kni
+            pb = False
+            fnp = 0.0
+            fsp = 0.0
+            mp = 0.0
+        pbfs = fsp
+        pbm = mp
+    fn = fnc + fnp
+    fs = fsc + fsp
+    # force on B: -F_n n + F_s t, t = (-n_y, n_x)
+    return (-fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra - mp, -fs * rb + mp, fsc, pb, bonded, pbfs, pbm,
+            mode, rel_cb, rel_pb, had_tension and not pb and not bonded, nx, ny)
+
+
 def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
                bft, brk_step, brk_mode, brk_xy, released, scatter, pf, ptq):
-    """All bonds: :func:`bond_update` with the per-bond constants ``bk`` (:func:`bond_constants`);
+    """All bonds: :func:`bond_law` with the per-bond constants ``bk`` (:func:`bond_constants`);
     bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]).
 
     ``scatter`` (serial twin only: the parallel one would race) also adds each bond's row into
@@ -310,85 +375,47 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
     bond order: the same sums, in the same order, as :func:`gather_all` over the bond CSR
     (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass.
 
-    The body is written out in the loop, not called: a serial numba loop that calls a function
-    with twenty array arguments pays their reference counting on every call (measured 13 ms
-    instead of 1.1 ms a step for 40k bonds), ``inline="always"`` notwithstanding."""
+    The law is a call on scalars (:func:`bond_law`), not on arrays: a serial numba loop that calls
+    a function with twenty array arguments pays their reference counting on every call (measured
+    13 ms instead of 1.1 ms a step for 40k bonds), ``inline="always"`` notwithstanding."""
     for b in prange(bi.shape[0]):
         i = bi[b]
         j = bj[b]
-        ra = r[i]
-        rb = r[j]
-        d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
-                                              v[j, 0], v[j, 1], w[i], w[j], ra, rb, dt)
-        gap = d - bk[b, K_D0]
         f = bfam[b]
         pb = pb_ok[b] == 1
         bonded = cb_ok[b] == 1
-        had_tension = pb or bonded
-        last_mode = 0
-        kn = bk[b, K_KN]
-        # x / 1.0 == x exactly: skip the division when the ratio is 1 (it is in every parameter
-        # file so far), bit-identical either way
-        ratio = table[f, C_KNKS]
-        ks = kn if ratio == 1.0 else kn / ratio
-        fnc, fsc, slipped = contact_force(kn, ks, table[f, C_MU], gap, c_fs[b], dus, bonded)
-        if bonded:
-            a_cb = 2.0 * min(ra, rb)
-            if fnc >= table[f, C_CBSIG] * a_cb or abs(fsc) >= table[f, C_CBTAU] * a_cb:
-                last_mode = MODE_CB_TENSION if fnc >= table[f, C_CBSIG] * a_cb else MODE_CB_SHEAR
-                e_before = 0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks
-                cb_ok[b] = 0
-                bonded = False
-                fnc, fsc, slipped = contact_force(kn, ks, table[f, C_MU], gap, c_fs[b], dus, False)
-                released[b] += e_before - (0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks)
-        c_fs[b] = fsc
-        fnp = 0.0
-        fsp = 0.0
-        mp = 0.0
+        (fx, fy, ta, tb, cfs, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+            x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], w[i], w[j], r[i], r[j], dt,
+            bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[f, C_KNKS], table[f, C_MU], table[f, C_CBSIG],
+            table[f, C_CBTAU], table[f, C_LAM], table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU],
+            pb, bonded, c_fs[b], pb_fs[b], pb_m[b])
+        c_fs[b] = cfs
         if pb:
-            # only area, inertia, radius are used here (the same expressions as the reference)
-            rad = table[f, C_LAM] * min(ra, rb)
-            area = 2.0 * rad
-            inertia = 2.0 / 3.0 * rad**3
-            knb = bk[b, K_KNB]
-            kna = knb * area
-            ratio = table[f, C_PBKNKS]
-            ksa = (knb if ratio == 1.0 else knb / ratio) * area
-            kni = knb * inertia
-            fnp = kna * gap
-            fsp = pb_fs[b] - ksa * dus
-            mp = pb_m[b] - kni * dth
-            sig = fnp / area + abs(mp) * rad / inertia
-            tau = abs(fsp) / area
-            if sig >= table[f, C_PBSIG] or tau >= table[f, C_PBTAU]:
-                last_mode = MODE_PB_TENSION if sig >= table[f, C_PBSIG] else MODE_PB_SHEAR
-                released[b] += 0.5 * fnp * fnp / kna + 0.5 * fsp * fsp / ksa + 0.5 * mp * mp / kni
+            pb_fs[b] = pbfs
+            pb_m[b] = pbm
+        if mode != 0:
+            if bonded and not cb_n:
+                cb_ok[b] = 0
+                released[b] += rel_cb
+            if pb and not pb_n:
                 pb_ok[b] = 0
-                pb = False
-                fnp = 0.0
-                fsp = 0.0
-                mp = 0.0
-            pb_fs[b] = fsp
-            pb_m[b] = mp
-        if had_tension and not pb and not bonded:
-            brk_step[b] = step
-            brk_mode[b] = last_mode
-            brk_xy[b, 0] = x[i, 0] + nx * ra
-            brk_xy[b, 1] = x[i, 1] + ny * ra
-        fn = fnc + fnp
-        fs = fsc + fsp
-        # force on j: -F_n n + F_s t, t = (-n_y, n_x)
-        bft[b, 0] = -fn * nx - fs * ny
-        bft[b, 1] = -fn * ny + fs * nx
-        bft[b, 2] = -fs * ra - mp
-        bft[b, 3] = -fs * rb + mp
+                released[b] += rel_pb
+            if broke:
+                brk_step[b] = step
+                brk_mode[b] = mode
+                brk_xy[b, 0] = x[i, 0] + nx * r[i]
+                brk_xy[b, 1] = x[i, 1] + ny * r[i]
+        bft[b, 0] = fx
+        bft[b, 1] = fy
+        bft[b, 2] = ta
+        bft[b, 3] = tb
         if scatter:
-            pf[i, 0] -= bft[b, 0]
-            pf[i, 1] -= bft[b, 1]
-            ptq[i] += bft[b, 2]
-            pf[j, 0] += bft[b, 0]
-            pf[j, 1] += bft[b, 1]
-            ptq[j] += bft[b, 3]
+            pf[i, 0] -= fx
+            pf[i, 1] -= fy
+            ptq[i] += ta
+            pf[j, 0] += fx
+            pf[j, 1] += fy
+            ptq[j] += tb
 
 
 bond_pass, bond_pass_par = twin(_bond_pass)
@@ -399,49 +426,3 @@ def pair_codes(n: int, pi: np.ndarray, pj: np.ndarray):
     that the pair index ``code >> 1`` is never wrapped round (see dem.engine, the narrow copies)."""
     ptr, pair, side = particle_csr(n, pi, pj)
     return ptr, (2 * pair + side).astype(np.uint32)
-
-
-@njit(cache=True, inline="always")
-def rows_sum(p, ptr, code, ft):
-    """(F_x, F_y, torque) on particle p from its rows of ``ft`` (bond or contact force rows), summed in
-    CSR order (:func:`particle_csr`): the first particle of a pair takes -F and its moment column 2, the
-    second +F and column 3."""
-    fx = 0.0
-    fy = 0.0
-    t = 0.0
-    for k in range(ptr[p], ptr[p + 1]):
-        c = code[k]
-        b = c >> 1
-        sd = c & 1
-        # without a branch on the side (a coin toss for the predictor): x + (+1 a) is x + a and
-        # x + (-1 a) is x - a exactly, and the side picks the torque column
-        sg = 2.0 * sd - 1.0
-        fx += sg * ft[b, 0]
-        fy += sg * ft[b, 1]
-        t += ft[b, 2 + sd]
-    return fx, fy, t
-
-
-@njit(cache=True, inline="always")
-def particle_sum(p, bptr, bcode, bft, cptr, ccode, cft, has_contacts):
-    """(F_x, F_y, torque) on particle p: (its bonds' rows summed) + (its contacts' rows summed)."""
-    fx, fy, t = rows_sum(p, bptr, bcode, bft)
-    if has_contacts:
-        gx, gy, u = rows_sum(p, cptr, ccode, cft)
-        fx += gx
-        fy += gy
-        t += u
-    return fx, fy, t
-
-
-def _gather_all(n, bptr, bcode, bft, cptr, ccode, cft, has_contacts, f, tq):
-    """f, tq of every particle = (its bonds' sum) + (its contacts' sum), each sum in CSR order,
-    exactly what :func:`gather` on bonds (assign) then on contacts (add) gives; one pass."""
-    for p in prange(n):
-        fx, fy, t = particle_sum(p, bptr, bcode, bft, cptr, ccode, cft, has_contacts)
-        f[p, 0] = fx
-        f[p, 1] = fy
-        tq[p] = t
-
-
-gather_all, gather_all_par = twin(_gather_all)

@@ -235,34 +235,37 @@ def wall_candidates(x, r, wtype, wgeo, margin):
 
 
 # ----------------------------------------------------------------- the fast path (dem.integrate.advance)
+@njit(cache=True, inline="always")
+def contact_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, ec, knks, mu, cfs0):
+    """One unbonded contact's step on scalars only (:func:`contact_update`, operation for operation,
+    with the family's table values E_c, k_n/k_s, mu): (F_x on B, F_y on B, torque on A, torque on B,
+    new shear force). A pair no longer touching gives zero forces and resets its shear force."""
+    dx = xb - xa
+    dy = yb - ya
+    if dx * dx + dy * dy >= (ra + rb) ** 2:
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    d, nx, ny, dus, dth = pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt)
+    gap = d - ra - rb
+    kn, ks = contact_stiffness(ra, rb, ec, knks)
+    fn, fs, slipped = contact_force(kn, ks, mu, gap, cfs0, dus, False)
+    return -fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra, -fs * rb, fs
+
+
 def _contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft):
     """:func:`contact_forces` into one (nc, 4) row per contact: (F_x, F_y on cj[k], torque on ci[k], on cj[k])."""
     for k in prange(ci.shape[0]):
-        # contact_update written out (a call with array arguments costs their refcounting per call)
+        # a call on scalars (a call with array arguments costs their refcounting per call)
         i = ci[k]
         j = cj[k]
-        ra = r[i]
-        rb = r[j]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        if dx * dx + dy * dy >= (ra + rb) ** 2:
-            cfs[k] = 0.0
-            cft[k, 0] = 0.0
-            cft[k, 1] = 0.0
-            cft[k, 2] = 0.0
-            cft[k, 3] = 0.0
-            continue
-        d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
-                                              v[j, 0], v[j, 1], w[i], w[j], ra, rb, dt)
-        gap = d - ra - rb
         f = pair_family(pfam[i], pfam[j])
-        kn, ks = contact_stiffness(ra, rb, table[f, C_EC], table[f, C_KNKS])
-        fn, fs, slipped = contact_force(kn, ks, table[f, C_MU], gap, cfs[k], dus, False)
+        fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1],
+                                         w[i], w[j], r[i], r[j], dt, table[f, C_EC], table[f, C_KNKS],
+                                         table[f, C_MU], cfs[k])
         cfs[k] = fs
-        cft[k, 0] = -fn * nx - fs * ny
-        cft[k, 1] = -fn * ny + fs * nx
-        cft[k, 2] = -fs * ra
-        cft[k, 3] = -fs * rb
+        cft[k, 0] = fx
+        cft[k, 1] = fy
+        cft[k, 2] = ta
+        cft[k, 3] = tb
 
 
 contact_pass, contact_pass_par = twin(_contact_pass)

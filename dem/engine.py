@@ -28,6 +28,7 @@ from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pair
                        wall_strain_energy)
 from .errors import DemInstabilityError
 from .integrate import advance, critical_timestep, kinetic_energy, place_clump_members
+from .owned import pair_lists, thread_ranges
 from .stability import spectral_timestep
 
 DEFAULT_ALPHA = 0.7       # local damping (PC2004 use 0.7)
@@ -125,7 +126,6 @@ class Simulation:
         self.brk_xy = np.zeros((nb, 2))
         self.released = np.zeros(nb)
         self.bptr, self.bcode = pair_codes(n, self.bi, self.bj)
-        self._bptr_u = self.bptr.astype(np.uint64)      # unsigned for the step's gather (as the narrow copies)
         self.bpair, self.bside = self.bcode.astype(np.int64) >> 1, self.bcode.astype(np.int64) & 1
         # clumps
         nc = len(model.clump_grain)
@@ -252,9 +252,6 @@ class Simulation:
         old_ptr, old_j, old_fs = self.cptr_i, self.cj, self.cfs
         self.ci, self.cj, self.cfs, self.cptr_i = find_pairs(self.x, self.r, self.skin, self.body, self.bptr,
                                                              self.bpair, self.bi, self.bj, old_ptr, old_j, old_fs)
-        self.cptr, self.ccode = pair_codes(self.n, self.ci, self.cj)
-        self._cptr_u = self.cptr.astype(np.uint64)
-        self.cft = np.zeros((len(self.ci), 4))
         self._rebuild_walls(margin)
         self.x_ref = self.x.copy()
 
@@ -277,10 +274,32 @@ class Simulation:
         self.widx = self.widx[keep].astype(np.int64)
         self.wptr = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
 
+    def _thread_lists(self) -> tuple:
+        """The owned ranges and the threads' bond and contact lists of the multi-thread step (dem.owned),
+        for ``self.threads``: (tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends).
+        The bond lists are kept (bonds are never removed, broken ones stay in place); the contact
+        lists follow the contact list (rebuilt with it)."""
+        nthr = self.threads
+        if nthr <= 1:
+            z = np.zeros(0, np.int64)
+            return (np.array([0, self.n], np.int64), z, z, np.zeros(0, np.uint8), z, z, z, np.zeros(0, np.uint8), z, z)
+        if getattr(self, "_tl_threads", None) != nthr:
+            self._tl_threads = nthr
+            self._tp = thread_ranges(self.n, self.bi, self.bj, nthr)
+            self._bl = pair_lists(self.n, self.bi, self.bj, self._tp)
+            self._cl_of = None
+        if self._cl_of is not self.ci:
+            self._cl_of = self.ci
+            self._cl = pair_lists(self.n, self.ci, self.cj, self._tp)
+            self._pends = np.union1d(self._bl[4], self._cl[4]).astype(np.int64)
+        bl, cl = self._bl, self._cl
+        return (self._tp, bl[0], bl[1], bl[2], bl[3], cl[0], cl[1], cl[2], cl[3], self._pends)
+
     def run_steps(self, nsteps: int, chunk: int = 200):
         """Advance nsteps steps (contact lists rebuilt at least every ``chunk`` steps)."""
         before = numba.get_num_threads()
-        numba.set_num_threads(self.threads)
+        # more owned ranges than numba threads (a test of dem.owned) run on the threads there are
+        numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
         try:
             self._run_steps(nsteps, chunk)
         finally:
@@ -301,15 +320,15 @@ class Simulation:
                 self._rebuild_walls(margin=self.skin + wall_travel)
             else:
                 self._rebuild(margin=self.skin + wall_travel)
-            got = advance(k, self.dt, self.alpha, self.step, 0.5 * self.skin, self.threads > 1,
+            part = self._thread_lists()
+            got = advance(k, self.dt, self.alpha, self.step, 0.5 * self.skin, self.threads,
                           self.x, self.v, self.th, self.w, self.r, self.inv_m, self.inv_i, self.active, self.pfam,
                           self._bi32, self._bj32, self._bfam8, self.bk, self.pb_ok, self.cb_ok, self.pb_fs,
                           self.pb_m, self.c_fs, self.table, self.bft, self.brk_step, self.brk_mode,
-                          self.brk_xy, self.released, self._bptr_u, self.bcode,
-                          self.ci, self.cj, self.cfs, self.cft, self._cptr_u, self.ccode,
+                          self.brk_xy, self.released, self.ci, self.cj, self.cfs,
                           self.wtype, self.wgeo, self.wvel, self.wkn, self.wptr, self.widx, self.wforce,
                           self.cx, self.cv, self.cth, self.cw, self.c_inv_m, self.c_inv_i, self.cptr_c, self.cmem,
-                          self.crel, self.f, self.tq, self.x_ref, self.acc, self.wsum)
+                          self.crel, self.f, self.tq, self.x_ref, self.acc, self.wsum, *part)
             self.step += got
             done += got
             self.check()

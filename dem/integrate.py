@@ -32,9 +32,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass, bond_pass_par, contact_stiffness,
-                    gather, gather_all_par, parallel_bond_geometry, twin)
-from .contacts import contact_forces, contact_pass, contact_pass_par, wall_forces
+from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass, contact_stiffness, gather,
+                    parallel_bond_geometry, twin)
+from .contacts import contact_forces, contact_pass, wall_forces
+from .kick import _damped, _damped_kick, kick_drift_flat, kick_range, sum4  # noqa: F401  (re-exported)
+from .owned import owned_step_par, take_copies, wall_reactions
 
 
 @njit(cache=True)
@@ -55,43 +57,9 @@ def compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_
 
 
 @njit(cache=True)
-def _damped(fc, vc, alpha):
-    if vc > 0.0:
-        return fc - alpha * abs(fc)
-    if vc < 0.0:
-        return fc + alpha * abs(fc)
-    return fc
-
-
-@njit(cache=True, inline="always")
-def _damped_kick(fc, vc, alpha, half_dt, inv_mass):
-    """One damped half kick of one degree of freedom: (new velocity, damping power).
-
-    The damping power |F_d - F| |v| is taken at the mid-kick velocity v + dv/2.
-    F_d = F - sign(v) alpha |F| without branches (the sign of a velocity is a coin toss for the
-    branch predictor): for sign +1, -1, 0 this is exactly :func:`_damped`'s F - alpha|F|,
-    F + alpha|F| (negation is exact) and F - 0 = F."""
-    sgn = (1.0 if vc > 0.0 else 0.0) - (1.0 if vc < 0.0 else 0.0)
-    fd = fc - sgn * (alpha * abs(fc))
-    dv = half_dt * fd * inv_mass
-    return vc + dv, abs(fd - fc) * abs(vc + 0.5 * dv)
-
-
-@njit(cache=True)
 def kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt):
     """Half kick of free particles; returns the work done by damping (J per m)."""
-    damp = 0.0
-    for p in range(v.shape[0]):
-        if active[p] == 0:
-            continue
-        e = 0.0
-        for k in range(2):
-            v[p, k], de = _damped_kick(f[p, k], v[p, k], alpha, half_dt, inv_m[p])
-            e += de
-        w[p], de = _damped_kick(tq[p], w[p], alpha, half_dt, inv_i[p])
-        e += de
-        damp += e * half_dt
-    return damp
+    return kick_range(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt, 0, v.shape[0])
 
 
 @njit(cache=True)
@@ -242,71 +210,6 @@ kick_drift_ser, kick_drift = twin(_kick_drift)
 
 
 @njit(cache=True)
-def kick_drift_flat(v, x, f, inv_m, active, alpha, half_dt, dt, eb):
-    """The degrees of freedom of flat (contiguous 1D) arrays: the second half kick of step n,
-    the first half kick of step n+1 and the drift of each free one, as :func:`_kick_drift` does
-    them (the same operations, so the same bits); eb[q] = its damping work / half_dt (0 if not
-    free). Selects instead of the ``active`` branch and no running sum, so LLVM vectorises the
-    loop (4 doubles a ymm instruction here; the interleaved (n, 2) loop stays scalar). The loop runs
-    over range(len) of slices, not range(lo, hi): with an index that may be negative numba wraps it
-    round at every access, and the loop stays scalar."""
-    for q in range(v.shape[0]):
-        a = active[q] != 0
-        v0 = v[q]
-        va, d1 = _damped_kick(f[q], v0, alpha, half_dt, inv_m[q])
-        vb, d2 = _damped_kick(f[q], va, alpha, half_dt, inv_m[q])
-        x0 = x[q]
-        v[q] = vb if a else v0
-        x[q] = (x0 + dt * vb) if a else x0
-        eb[q] = (d1 + d2) if a else 0.0
-
-
-@njit(cache=True)
-def sum4(a):
-    """a.sum() with four running sums (independent chains: four times the throughput of one)."""
-    s0 = 0.0
-    s1 = 0.0
-    s2 = 0.0
-    s3 = 0.0
-    m = a.shape[0] // 4
-    for k in range(m):
-        s0 += a[4 * k]
-        s1 += a[4 * k + 1]
-        s2 += a[4 * k + 2]
-        s3 += a[4 * k + 3]
-    for k in range(4 * m, a.shape[0]):
-        s0 += a[k]
-    return (s0 + s1) + (s2 + s3)
-
-
-def _kick_drift_vec(v1, x1, f1, inv_m2, active2, w, th, tq, inv_i, active, alpha, half_dt, dt, eb2, eb1, nparts):
-    """:func:`_kick_drift` with two kicks on the flat views (v1, x1, f1 = v, x, f reshaped to 2n;
-    inv_m2, active2 = inv_m, active repeated twice), in ``nparts`` contiguous parts (the threads'):
-    the same new state bit for bit, the damping work summed in another order (per part, four
-    running sums) so equal to rounding. Returns the damping work."""
-    n2 = v1.shape[0]
-    n1 = w.shape[0]
-    damp = 0.0
-    for k in prange(nparts):
-        lo2 = n2 * k // nparts
-        hi2 = n2 * (k + 1) // nparts
-        lo1 = n1 * k // nparts
-        hi1 = n1 * (k + 1) // nparts
-        kick_drift_flat(v1[lo2:hi2], x1[lo2:hi2], f1[lo2:hi2], inv_m2[lo2:hi2], active2[lo2:hi2], alpha, half_dt,
-                        dt, eb2[lo2:hi2])
-        kick_drift_flat(w[lo1:hi1], th[lo1:hi1], tq[lo1:hi1], inv_i[lo1:hi1], active[lo1:hi1], alpha, half_dt,
-                        dt, eb1[lo1:hi1])
-        damp += sum4(eb2[lo2:hi2]) + sum4(eb1[lo1:hi1])
-    return damp * half_dt
-
-
-kick_drift_vec_ser, kick_drift_vec = twin(_kick_drift_vec)
-
-#: parts of the parallel vectorised kick (dealt out to the threads; 16 serves up to 16 threads)
-KICK_PARTS = 16
-
-
-@njit(cache=True)
 def add_contact_rows(ci, cj, cft, fc, tc, f, tq):
     """f, tq += each particle's contacts' sum, the sum taken in increasing contact order (that of
     the contact CSR, dem.bonds.particle_csr) into fc, tc, which are left zeroed: what
@@ -330,23 +233,26 @@ def add_contact_rows(ci, cj, cft, fc, tc, f, tq):
 
 
 @njit(cache=True)
-def advance(nsteps, dt, alpha, step0, half_skin, par,
+def advance(nsteps, dt, alpha, step0, half_skin, nthr,
             x, v, th, w, r, inv_m, inv_i, active, pfam,
             bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
-            bft, brk_step, brk_mode, brk_xy, released, bptr, bcode,
-            ci, cj, cfs, cft, cptr, ccode,
+            bft, brk_step, brk_mode, brk_xy, released,
+            ci, cj, cfs,
             wtype, wgeo, wvel, wkn, wptr, widx, wforce,
             cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel,
-            f, tq, x_ref, acc, wsum):
+            f, tq, x_ref, acc, wsum,
+            tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends):
     """Run up to nsteps velocity-Verlet steps; stop early (return the count) when a particle
     has moved half_skin since the contact list was built, or a position is not finite.
 
     The same steps, operation for operation, as :func:`advance_reference` (bit-identical
     state; only the damping work, a diagnostic sum, is added up in another order: the
-    vectorised kick, :func:`_kick_drift_vec`); the fast kernels of dem.bonds / dem.contacts
-    (per-bond constants ``bk``, one (nb, 4) output row per bond ``bft`` and per contact
-    ``cft``, one gather pass). ``par``
-    selects the ``parallel=True`` twins (a parallel region costs a fork/join even on one thread).
+    vectorised kick, :func:`dem.kick.kick_drift_flat`, per thread). On one thread (nthr = 1) the
+    bond pass adds each bond into its particles as it goes (dem.bonds._bond_pass); on nthr > 1
+    threads each step is one parallel region in which each thread computes the pairs of the
+    particles it owns and kicks them (dem.owned; the ranges ``tp`` and the thread pair lists
+    ``bl_*``, ``cl_*`` of :func:`dem.owned.thread_ranges` / :func:`dem.owned.pair_lists`; bcross,
+    ccross, pends: the crossing bonds, contacts and their end particles).
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
     wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
@@ -357,9 +263,11 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
     lim2 = half_skin * half_skin
     has_clumps = cx.shape[0] > 0
     has_contacts = ci.shape[0] > 0
-    fc = np.zeros((n, 2))        # the contacts' sums of the one-thread step (add_contact_rows)
+    par = nthr > 1
+    fc = np.zeros((n, 2))        # each particle's contacts' sum (add_contact_rows, dem.owned)
     tc = np.zeros(n)
-    # the kick-drift of the steps in the middle of the chunk runs on flat views (kick_drift_vec)
+    cft = np.empty((ci.shape[0], 4))
+    # the kick-drift of the steps in the middle of the chunk runs on flat views (kick_drift_flat)
     v1 = v.reshape(2 * n)
     x1 = x.reshape(2 * n)
     f1 = f.reshape(2 * n)
@@ -372,7 +280,21 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
         active2[2 * p + 1] = active[p]
     eb2 = np.empty(2 * n)
     eb1 = np.empty(n)
-    nparts = KICK_PARTS if par else 1
+    # the threads' step: the copies of the crossing pairs, the wall rows, the damping sums
+    nb_g = bi.shape[0] if par else 0
+    nc_g = ci.shape[0] if par else 0
+    ng = n if par else 0
+    gx = np.empty((ng, 2))
+    gv = np.empty((ng, 2))
+    gw = np.empty(ng)
+    g_pb_ok = np.empty(nb_g, pb_ok.dtype)
+    g_cb_ok = np.empty(nb_g, cb_ok.dtype)
+    g_pb_fs = np.empty(nb_g)
+    g_pb_m = np.empty(nb_g)
+    g_c_fs = np.empty(nb_g)
+    g_cfs = np.empty(nc_g)
+    wrow = np.zeros((widx.shape[0], 3))
+    damp = np.zeros(nthr)
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
     if par:
         acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
@@ -387,13 +309,31 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
             wgeo[wl, 1] += dt * wvel[wl, 1]
             wold[wl, 0] = wforce[wl, 0]
             wold[wl, 1] = wforce[wl, 1]
-        # forces: bonds, contacts, one gather, then the walls (serial: a handful of discs)
+        # the Verlet-list check on this step's positions (the forces do not move them)
+        last = s == nsteps - 1
+        if not last and (s & 15) == 15:
+            for p in range(n):
+                d2 = (x[p, 0] - x_ref[p, 0]) ** 2 + (x[p, 1] - x_ref[p, 1]) ** 2
+                if not (d2 <= lim2):
+                    last = True
+                    break
         if par:
-            bond_pass_par(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step0 + s,
-                          bft, brk_step, brk_mode, brk_xy, released, False, f, tq)
-            if has_contacts:
-                contact_pass_par(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft)
-            gather_all_par(n, bptr, bcode, bft, cptr, ccode, cft, has_contacts, f, tq)
+            # forces, walls and the particles' kick in one parallel region (dem.owned)
+            take_copies(pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, c_fs, cfs,
+                        gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs)
+            owned_step_par(nthr, last, tp, dt, alpha, half_dt, step0 + s,
+                           x, v, w, r, inv_m, inv_i, active, pfam,
+                           bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+                           bft, brk_step, brk_mode, brk_xy, released,
+                           bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
+                           wtype, wgeo, wkn, wptr, widx, wrow,
+                           f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
+                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, damp)
+            wall_reactions(wtype, wptr, wrow, wforce)
+            d = 0.0
+            for t in range(nthr):
+                d += damp[t]
+            acc[0] += d
         else:
             # one thread: the bond pass adds into f, tq as it goes (no gather pass); the same sums
             # in the same order as gather_all (dem.bonds._bond_pass), so the same bits
@@ -406,34 +346,26 @@ def advance(nsteps, dt, alpha, step0, half_skin, par,
             if has_contacts:
                 contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft)
                 add_contact_rows(ci, cj, cft, fc, tc, f, tq)
-        wall_forces(x, r, wtype, wgeo, wkn, wptr, widx, f, wforce)
+            wall_forces(x, r, wtype, wgeo, wkn, wptr, widx, f, wforce)
+            if last:
+                # second half kick only: the state is left on-step (x_n, v_n)
+                acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
+            else:
+                # second half kick of this step, first half kick and drift of the next, in one pass
+                kick_drift_flat(v1, x1, f1, inv_m2, active2, alpha, half_dt, dt, eb2)
+                kick_drift_flat(w, th, tq, inv_i, active, alpha, half_dt, dt, eb1)
+                acc[0] += (sum4(eb2) + sum4(eb1)) * half_dt
         for wl in range(nw):
             wsum[wl, 0] += wforce[wl, 0]
             wsum[wl, 1] += wforce[wl, 1]
             # trapezoidal work of the wall on the particles: -(reaction) . v_wall dt
             acc[1] -= 0.5 * ((wold[wl, 0] + wforce[wl, 0]) * wvel[wl, 0]
                              + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
-        last = s == nsteps - 1
-        if not last and (s & 15) == 15:
-            for p in range(n):
-                d2 = (x[p, 0] - x_ref[p, 0]) ** 2 + (x[p, 1] - x_ref[p, 1]) ** 2
-                if not (d2 <= lim2):
-                    last = True
-                    break
         if last:
-            # second half kick only: the state is left on-step (x_n, v_n)
-            acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
             if has_clumps:
                 acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
                 place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
             return s + 1
-        # second half kick of this step, first half kick and drift of the next, in one pass
-        if par:
-            acc[0] += kick_drift_vec(v1, x1, f1, inv_m2, active2, w, th, tq, inv_i, active, alpha, half_dt, dt,
-                                     eb2, eb1, nparts)
-        else:
-            acc[0] += kick_drift_vec_ser(v1, x1, f1, inv_m2, active2, w, th, tq, inv_i, active, alpha, half_dt,
-                                         dt, eb2, eb1, 1)
         if has_clumps:
             acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
             acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)

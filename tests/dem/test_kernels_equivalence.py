@@ -47,9 +47,10 @@ def _run_reference(sim, nsteps, chunk=100):
 
 
 @pytest.mark.parametrize("params", ["starting", "shipped"])
-@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("threads", [1, 2, 3])
 def test_fast_step_bit_identical_to_reference(threads, params):
-    if threads > numba.config.NUMBA_NUM_THREADS:
+    """threads = 3: three owned particle ranges (dem.owned), run on the numba threads there are."""
+    if threads == 2 and numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 numba threads")
     ref = _violent(params=params)
     fast = _violent(params=params)
@@ -65,6 +66,10 @@ def test_fast_step_bit_identical_to_reference(threads, params):
     fast.run_steps(nsteps, chunk=100)
     assert ref.step == fast.step
     assert len(ref.broken()) > 0 and len(ref.ci) > 0 and len(ref.cx) > 0     # the test saw all the physics
+    if threads > 1:
+        # ... and the owned step's crossing bonds and contacts (read from the copies on two threads)
+        part = fast._thread_lists()
+        assert len(part[4]) > 0 and len(part[8]) > 0
     for name in STATE:
         a, b = getattr(ref, name), getattr(fast, name)
         assert a.shape == b.shape, name
@@ -74,6 +79,37 @@ def test_fast_step_bit_identical_to_reference(threads, params):
     # damping work: a sum over particles and steps that the fast step takes in another order (on two
     # threads per thread; the vectorised kick per part with four running sums), so equal to rounding
     assert fast.acc[0] == pytest.approx(ref.acc[0], rel=1e-12)
+
+
+def test_thread_lists_cover_every_pair_once():
+    """dem.owned.pair_lists: every pair is written by exactly one thread and added into each of its
+    ends by the thread owning that end, in increasing pair order per thread; crossing pairs are the
+    ones whose ends two threads own."""
+    from dem.owned import ADD_I, ADD_J, CROSSING, WRITE, pair_lists, thread_ranges
+    sim = _violent()
+    for nthr in (1, 2, 3, 5):
+        tp = thread_ranges(sim.n, sim.bi, sim.bj, nthr)
+        assert tp[0] == 0 and tp[-1] == sim.n and np.all(np.diff(tp) > 0)
+        owner = np.repeat(np.arange(nthr), np.diff(tp))
+        for pi, pj in ((sim.bi, sim.bj), (sim.ci, sim.cj)):
+            ptr, idx, flag, cross, ends = pair_lists(sim.n, pi, pj, tp)
+            writes = np.zeros(len(pi), int)
+            add_i = np.zeros(len(pi), int)
+            add_j = np.zeros(len(pi), int)
+            for t in range(nthr):
+                e = slice(ptr[t], ptr[t + 1])
+                assert np.all(np.diff(idx[e]) > 0)
+                k, fl = idx[e], flag[e]
+                np.add.at(writes, k[(fl & WRITE) > 0], 1)
+                np.add.at(add_i, k[(fl & ADD_I) > 0], 1)
+                np.add.at(add_j, k[(fl & ADD_J) > 0], 1)
+                assert np.all(owner[pi[k[(fl & ADD_I) > 0]]] == t) and np.all(owner[pj[k[(fl & ADD_J) > 0]]] == t)
+                assert np.array_equal((fl & CROSSING) > 0, owner[pi[k]] != owner[pj[k]])
+            assert np.all(writes == 1) and np.all(add_i == 1) and np.all(add_j == 1)
+            assert np.array_equal(cross, np.nonzero(owner[pi] != owner[pj])[0])
+            assert set(ends) == set(pi[cross]) | set(pj[cross])
+    with pytest.raises(ValueError, match="nthreads"):
+        thread_ranges(sim.n, sim.bi, sim.bj, 0)
 
 
 def test_fast_step_repeats_bit_identically():

@@ -1,0 +1,86 @@
+"""The half kick of velocity-Verlet with local non-viscous damping, one degree of freedom at a time
+(PC2004 Eq. 2; Cundall 1987): F_d = F - alpha |F| sign(v), component by component; shared by
+dem.integrate and dem.owned."""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True)
+def _damped(fc, vc, alpha):
+    if vc > 0.0:
+        return fc - alpha * abs(fc)
+    if vc < 0.0:
+        return fc + alpha * abs(fc)
+    return fc
+
+
+@njit(cache=True, inline="always")
+def _damped_kick(fc, vc, alpha, half_dt, inv_mass):
+    """One damped half kick of one degree of freedom: (new velocity, damping power).
+
+    The damping power |F_d - F| |v| is taken at the mid-kick velocity v + dv/2.
+    F_d = F - sign(v) alpha |F| without branches (the sign of a velocity is a coin toss for the
+    branch predictor): for sign +1, -1, 0 this is exactly :func:`_damped`'s F - alpha|F|,
+    F + alpha|F| (negation is exact) and F - 0 = F."""
+    sgn = (1.0 if vc > 0.0 else 0.0) - (1.0 if vc < 0.0 else 0.0)
+    fd = fc - sgn * (alpha * abs(fc))
+    dv = half_dt * fd * inv_mass
+    return vc + dv, abs(fd - fc) * abs(vc + 0.5 * dv)
+
+
+@njit(cache=True)
+def kick_drift_flat(v, x, f, inv_m, active, alpha, half_dt, dt, eb):
+    """The degrees of freedom of flat (contiguous 1D) arrays: the second half kick of step n,
+    the first half kick of step n+1 and the drift of each free one, as :func:`_kick_drift` does
+    them (the same operations, so the same bits); eb[q] = its damping work / half_dt (0 if not
+    free). Selects instead of the ``active`` branch and no running sum, so LLVM vectorises the
+    loop (4 doubles a ymm instruction here; the interleaved (n, 2) loop stays scalar). The loop runs
+    over range(len) of slices, not range(lo, hi): with an index that may be negative numba wraps it
+    round at every access, and the loop stays scalar."""
+    for q in range(v.shape[0]):
+        a = active[q] != 0
+        v0 = v[q]
+        va, d1 = _damped_kick(f[q], v0, alpha, half_dt, inv_m[q])
+        vb, d2 = _damped_kick(f[q], va, alpha, half_dt, inv_m[q])
+        x0 = x[q]
+        v[q] = vb if a else v0
+        x[q] = (x0 + dt * vb) if a else x0
+        eb[q] = (d1 + d2) if a else 0.0
+
+
+@njit(cache=True)
+def sum4(a):
+    """a.sum() with four running sums (independent chains: four times the throughput of one)."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    m = a.shape[0] // 4
+    for k in range(m):
+        s0 += a[4 * k]
+        s1 += a[4 * k + 1]
+        s2 += a[4 * k + 2]
+        s3 += a[4 * k + 3]
+    for k in range(4 * m, a.shape[0]):
+        s0 += a[k]
+    return (s0 + s1) + (s2 + s3)
+
+
+@njit(cache=True)
+def kick_range(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt, lo, hi):
+    """Half kick of the free particles lo <= p < hi; returns the work done by damping (J per m)
+    (dem.integrate.kick_particles on a range)."""
+    damp = 0.0
+    for p in range(lo, hi):
+        if active[p] == 0:
+            continue
+        e = 0.0
+        for k in range(2):
+            v[p, k], de = _damped_kick(f[p, k], v[p, k], alpha, half_dt, inv_m[p])
+            e += de
+        w[p], de = _damped_kick(tq[p], w[p], alpha, half_dt, inv_i[p])
+        e += de
+        damp += e * half_dt
+    return damp

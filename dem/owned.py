@@ -1,0 +1,255 @@
+"""The step on T threads in one parallel region: each thread owns a range of particles.
+
+The gather step (dem.bonds ``bond_pass_par`` writes one row per bond, ``gather_all_par`` sums each
+particle's rows) needs three parallel regions a step besides the kick's, and its gather pass
+reads every bond row a second time. Here each thread instead owns a contiguous range of particles
+(:func:`thread_ranges`) and, in one parallel region per step (:func:`owned_step`):
+
+1. computes every bond and contact with an end it owns, in increasing pair order, adding each
+   pair's force into its own ends as it goes (the one-thread scatter of dem.bonds._bond_pass);
+2. adds the wall contacts of its particles;
+3. kicks and drifts its particles (the vectorised flat kick, dem.kick.kick_drift_flat).
+
+A pair with ends on two threads ("crossing") is computed by both. Both read the pair's state and
+its ends' positions, velocities and spins from copies taken before the region (the other thread
+may already be drifting its particles, or writing the pair's new state); the thread owning the
+pair's first end ("writer") writes the pair's new state, its row and its break record, the other
+only adds the force into its own end. So no two threads write the same memory, and no thread
+reads what another writes in the same region.
+
+Every particle's force is the sum of its bonds' rows in increasing bond order, then its contacts'
+rows (summed apart, in increasing contact order) added, then its walls in wall order: the order of
+the one-thread step, so the state is bit-identical to it (and to dem.integrate.advance_reference)
+on any number of threads; only the damping work, a diagnostic, is summed in another order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN, K_KNB,
+                    bond_law, twin)
+from .contacts import contact_law, pair_family, wall_overlap
+from .kick import kick_drift_flat, kick_range, sum4
+
+#: entry flags of a thread's pair list: add the row into the first end, into the second end;
+#: read the pair from the copies (a crossing pair); write the pair's state, row and break record
+ADD_I, ADD_J, CROSSING, WRITE = 1, 2, 4, 8
+
+
+def thread_ranges(n: int, bi: np.ndarray, bj: np.ndarray, nthreads: int) -> np.ndarray:
+    """Particle ranges [tp[t], tp[t+1]) of the threads: contiguous, each with about the same work
+    (a particle's bonds, counted at both ends, plus one for its kick)."""
+    if nthreads < 1:
+        raise ValueError(f"nthreads = {nthreads!r}: allowed a positive integer")
+    work = np.bincount(np.concatenate([bi, bj]).astype(np.int64), minlength=n).astype(float) + 1.0
+    cum = np.cumsum(work)
+    cuts = [int(np.searchsorted(cum, cum[-1] * t / nthreads)) for t in range(1, nthreads)] if n else []
+    return np.array([0, *cuts, n], np.int64)
+
+
+def pair_lists(n: int, pi: np.ndarray, pj: np.ndarray, tp: np.ndarray):
+    """Each thread's pairs (bonds or contacts with ends pi, pj) for the owned ranges tp.
+
+    Returns (ptr (T+1), idx (int64), flag (uint8), crossing pair indices, particles at crossing pairs):
+    thread t's entries are idx[ptr[t]:ptr[t+1]], in increasing pair order, with ADD_I / ADD_J /
+    CROSSING / WRITE flags (module docstring)."""
+    nthr = len(tp) - 1
+    pi = np.asarray(pi, np.int64)
+    pj = np.asarray(pj, np.int64)
+    owner = np.repeat(np.arange(nthr, dtype=np.int64), np.diff(tp))
+    oi = owner[pi] if len(pi) else np.zeros(0, np.int64)
+    oj = owner[pj] if len(pj) else np.zeros(0, np.int64)
+    k = np.arange(len(pi), dtype=np.int64)
+    inner = oi == oj
+    cross = ~inner
+    thr = np.concatenate([oi[inner], oi[cross], oj[cross]])
+    idx = np.concatenate([k[inner], k[cross], k[cross]])
+    flag = np.concatenate([np.full(int(inner.sum()), ADD_I | ADD_J | WRITE),
+                           np.full(int(cross.sum()), ADD_I | CROSSING | WRITE),
+                           np.full(int(cross.sum()), ADD_J | CROSSING)]).astype(np.uint8)
+    order = np.lexsort((idx, thr))
+    ptr = np.searchsorted(thr[order], np.arange(nthr + 1)).astype(np.int64)
+    ends = np.unique(np.concatenate([pi[cross], pj[cross]]))
+    return ptr, idx[order], flag[order], k[cross], ends
+
+
+def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
+                x, v, w, r, inv_m, inv_i, active, pfam,
+                bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+                bft, brk_step, brk_mode, brk_xy, released,
+                bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
+                wtype, wgeo, wkn, wptr, widx, wrow,
+                f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
+                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, damp):
+    """One step's forces and kick, thread t on its particles [tp[t], tp[t+1]) (module docstring).
+
+    ``last``: the second half kick only (the state is left on-step); otherwise the second half kick
+    of this step, the first of the next and the drift. damp[t] = thread t's damping work. wrow[k] =
+    (F_x, F_y, touching) of wall candidate k on its particle (the walls' reactions are summed from
+    it after the region, in candidate order). The g_* arrays are the copies of the crossing pairs'
+    ends and states (:func:`take_copies`)."""
+    for t in prange(nthr):
+        plo = tp[t]
+        phi = tp[t + 1]
+        for p in range(plo, phi):
+            f[p, 0] = 0.0
+            f[p, 1] = 0.0
+            tq[p] = 0.0
+        # bonds, in increasing order, added into the own ends as they go
+        for e in range(bl_ptr[t], bl_ptr[t + 1]):
+            b = bl_idx[e]
+            fl = bl_flag[e]
+            i = bi[b]
+            j = bj[b]
+            fm = bfam[b]
+            if fl & CROSSING:
+                pb = g_pb_ok[b] == 1
+                bonded = g_cb_ok[b] == 1
+                (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+                    gx[i, 0], gx[i, 1], gx[j, 0], gx[j, 1], gv[i, 0], gv[i, 1], gv[j, 0], gv[j, 1], gw[i], gw[j],
+                    r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
+                    table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
+                    table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, g_c_fs[b], g_pb_fs[b], g_pb_m[b])
+                xa = gx[i, 0]
+                ya = gx[i, 1]
+            else:
+                pb = pb_ok[b] == 1
+                bonded = cb_ok[b] == 1
+                (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+                    x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], w[i], w[j],
+                    r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
+                    table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
+                    table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, c_fs[b], pb_fs[b], pb_m[b])
+                xa = x[i, 0]
+                ya = x[i, 1]
+            if fl & WRITE:
+                c_fs[b] = cfs_n
+                if pb:
+                    pb_fs[b] = pbfs
+                    pb_m[b] = pbm
+                if mode != 0:
+                    if bonded and not cb_n:
+                        cb_ok[b] = 0
+                        released[b] += rel_cb
+                    if pb and not pb_n:
+                        pb_ok[b] = 0
+                        released[b] += rel_pb
+                    if broke:
+                        brk_step[b] = step
+                        brk_mode[b] = mode
+                        brk_xy[b, 0] = xa + nx * r[i]
+                        brk_xy[b, 1] = ya + ny * r[i]
+                bft[b, 0] = fx
+                bft[b, 1] = fy
+                bft[b, 2] = ta
+                bft[b, 3] = tb
+            if fl & ADD_I:
+                f[i, 0] -= fx
+                f[i, 1] -= fy
+                tq[i] += ta
+            if fl & ADD_J:
+                f[j, 0] += fx
+                f[j, 1] += fy
+                tq[j] += tb
+        # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)
+        for e in range(cl_ptr[t], cl_ptr[t + 1]):
+            k = cl_idx[e]
+            fl = cl_flag[e]
+            i = ci[k]
+            j = cj[k]
+            fm = pair_family(pfam[i], pfam[j])
+            if fl & CROSSING:
+                fx, fy, ta, tb, fs = contact_law(gx[i, 0], gx[i, 1], gx[j, 0], gx[j, 1], gv[i, 0], gv[i, 1],
+                                                 gv[j, 0], gv[j, 1], gw[i], gw[j], r[i], r[j], dt,
+                                                 table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU], g_cfs[k])
+            else:
+                fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
+                                                 v[j, 0], v[j, 1], w[i], w[j], r[i], r[j], dt,
+                                                 table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU], cfs[k])
+            if fl & WRITE:
+                cfs[k] = fs
+            if fl & ADD_I:
+                fc[i, 0] -= fx
+                fc[i, 1] -= fy
+                tc[i] += ta
+            if fl & ADD_J:
+                fc[j, 0] += fx
+                fc[j, 1] += fy
+                tc[j] += tb
+        if cl_ptr[nthr] > 0:
+            for p in range(plo, phi):
+                f[p, 0] += fc[p, 0]
+                f[p, 1] += fc[p, 1]
+                tq[p] += tc[p]
+                fc[p, 0] = 0.0
+                fc[p, 1] = 0.0
+                tc[p] = 0.0
+        # walls (dem.contacts.wall_forces on the own particles, in the same order)
+        for wl in range(wtype.shape[0]):
+            for k in range(wptr[wl], wptr[wl + 1]):
+                p = widx[k]
+                if p < plo or p >= phi:
+                    continue
+                ov, nx, ny = wall_overlap(wtype[wl], wgeo[wl], x[p, 0], x[p, 1], r[p])
+                if ov > 0.0:
+                    fn = wkn[wl] * ov
+                    f[p, 0] += fn * nx
+                    f[p, 1] += fn * ny
+                    wrow[k, 0] = fn * nx
+                    wrow[k, 1] = fn * ny
+                    wrow[k, 2] = 1.0
+                else:
+                    wrow[k, 2] = 0.0
+        # the kick of the own particles
+        if last:
+            damp[t] = kick_range(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt, plo, phi)
+        else:
+            kick_drift_flat(v1[2 * plo:2 * phi], x1[2 * plo:2 * phi], f1[2 * plo:2 * phi], inv_m2[2 * plo:2 * phi],
+                            active2[2 * plo:2 * phi], alpha, half_dt, dt, eb2[2 * plo:2 * phi])
+            kick_drift_flat(w[plo:phi], th[plo:phi], tq[plo:phi], inv_i[plo:phi], active[plo:phi], alpha, half_dt,
+                            dt, eb1[plo:phi])
+            damp[t] = (sum4(eb2[2 * plo:2 * phi]) + sum4(eb1[plo:phi])) * half_dt
+
+
+@njit(cache=True)
+def take_copies(pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, c_fs, cfs,
+                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs):
+    """The copies the crossing pairs are read from (:func:`_owned_step`): their ends' positions,
+    velocities and spins, the bonds' and the contacts' states (full-size arrays, these entries only)."""
+    for q in range(pends.shape[0]):
+        p = pends[q]
+        gx[p, 0] = x[p, 0]
+        gx[p, 1] = x[p, 1]
+        gv[p, 0] = v[p, 0]
+        gv[p, 1] = v[p, 1]
+        gw[p] = w[p]
+    for q in range(bcross.shape[0]):
+        b = bcross[q]
+        g_pb_ok[b] = pb_ok[b]
+        g_cb_ok[b] = cb_ok[b]
+        g_pb_fs[b] = pb_fs[b]
+        g_pb_m[b] = pb_m[b]
+        g_c_fs[b] = c_fs[b]
+    for q in range(ccross.shape[0]):
+        k = ccross[q]
+        g_cfs[k] = cfs[k]
+
+
+@njit(cache=True)
+def wall_reactions(wtype, wptr, wrow, wforce):
+    """wforce[w] = the reaction on wall w: minus its candidates' forces, summed in candidate order
+    (what dem.contacts.wall_forces sums, bit for bit)."""
+    for wl in range(wtype.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        for k in range(wptr[wl], wptr[wl + 1]):
+            if wrow[k, 2] != 0.0:
+                fx -= wrow[k, 0]
+                fy -= wrow[k, 1]
+        wforce[wl, 0] = fx
+        wforce[wl, 1] = fy
+
+
+owned_step_ser, owned_step_par = twin(_owned_step)
