@@ -28,7 +28,7 @@ from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pair
                        wall_strain_energy)
 from .errors import DemInstabilityError
 from .integrate import advance, critical_timestep, kinetic_energy, place_clump_members
-from .owned import pair_lists, thread_ranges
+from .owned import clump_lists, pair_lists, thread_ranges
 from .stability import spectral_timestep
 
 DEFAULT_ALPHA = 0.7       # local damping (PC2004 use 0.7)
@@ -276,24 +276,27 @@ class Simulation:
 
     def _thread_lists(self) -> tuple:
         """The owned ranges and the threads' bond and contact lists of the multi-thread step (dem.owned),
-        for ``self.threads``: (tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends).
+        for ``self.threads``: (tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends,
+        kc_ptr, kc_idx).
         The bond lists are kept (bonds are never removed, broken ones stay in place); the contact
         lists follow the contact list (rebuilt with it)."""
         nthr = self.threads
         if nthr <= 1:
             z = np.zeros(0, np.int64)
-            return (np.array([0, self.n], np.int64), z, z, np.zeros(0, np.uint8), z, z, z, np.zeros(0, np.uint8), z, z)
+            return (np.array([0, self.n], np.int64), z, z, np.zeros(0, np.uint8), z, z, z, np.zeros(0, np.uint8), z, z,
+                    np.zeros(2, np.int64), z)
         if getattr(self, "_tl_threads", None) != nthr:
             self._tl_threads = nthr
             self._tp = thread_ranges(self.n, self.bi, self.bj, nthr)
             self._bl = pair_lists(self.n, self.bi, self.bj, self._tp)
+            self._kc = clump_lists(self._tp, self.cptr_c, self.cmem)
             self._cl_of = None
         if self._cl_of is not self.ci:
             self._cl_of = self.ci
             self._cl = pair_lists(self.n, self.ci, self.cj, self._tp)
             self._pends = np.union1d(self._bl[4], self._cl[4]).astype(np.int64)
         bl, cl = self._bl, self._cl
-        return (self._tp, bl[0], bl[1], bl[2], bl[3], cl[0], cl[1], cl[2], cl[3], self._pends)
+        return (self._tp, bl[0], bl[1], bl[2], bl[3], cl[0], cl[1], cl[2], cl[3], self._pends, *self._kc)
 
     def run_steps(self, nsteps: int, chunk: int = 200):
         """Advance nsteps steps (contact lists rebuilt at least every ``chunk`` steps)."""

@@ -35,7 +35,8 @@ from numba import njit, prange
 from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass, contact_stiffness, gather,
                     parallel_bond_geometry, twin)
 from .contacts import contact_forces, contact_pass, wall_forces
-from .kick import _damped, _damped_kick, kick_drift_flat, kick_range, sum4  # noqa: F401  (re-exported)
+from .kick import (_damped, _damped_kick, drift_clumps_in, kick_clumps_in, kick_drift_flat,  # noqa: F401 (re-exported)
+                   kick_range, place_clump_members_in, sum4)
 from .owned import owned_step_par, take_copies, wall_reactions
 
 
@@ -64,41 +65,14 @@ def kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt):
 
 @njit(cache=True)
 def kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
-    damp = 0.0
-    for c in range(cx.shape[0]):
-        fx = 0.0
-        fy = 0.0
-        t = 0.0
-        for k in range(cptr[c], cptr[c + 1]):
-            p = cmem[k]
-            fx += f[p, 0]
-            fy += f[p, 1]
-            t += tq[p] + (x[p, 0] - cx[c, 0]) * f[p, 1] - (x[p, 1] - cx[c, 1]) * f[p, 0]
-        fdx = _damped(fx, cv[c, 0], alpha)
-        fdy = _damped(fy, cv[c, 1], alpha)
-        md = _damped(t, cw[c], alpha)
-        damp += (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
-        cv[c, 0] += half_dt * fdx * c_inv_m[c]
-        cv[c, 1] += half_dt * fdy * c_inv_m[c]
-        cw[c] += half_dt * md * c_inv_i[c]
-    return damp
+    """Half kick of every clump (:func:`dem.kick.kick_clumps_in`); returns the damping work."""
+    return kick_clumps_in(np.arange(cx.shape[0]), cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt)
 
 
 @njit(cache=True)
 def place_clump_members(cx, cv, cth, cw, cptr, cmem, crel, x, v, w):
-    """Members follow their clump: x = X + R(theta) r0, v = V + w x (x - X)."""
-    for c in range(cx.shape[0]):
-        cs = math.cos(cth[c])
-        sn = math.sin(cth[c])
-        for k in range(cptr[c], cptr[c + 1]):
-            p = cmem[k]
-            rx = cs * crel[k, 0] - sn * crel[k, 1]
-            ry = sn * crel[k, 0] + cs * crel[k, 1]
-            x[p, 0] = cx[c, 0] + rx
-            x[p, 1] = cx[c, 1] + ry
-            v[p, 0] = cv[c, 0] - cw[c] * ry
-            v[p, 1] = cv[c, 1] + cw[c] * rx
-            w[p] = cw[c]
+    """Members follow their clump (:func:`dem.kick.place_clump_members_in`)."""
+    place_clump_members_in(np.arange(cx.shape[0]), cx, cv, cth, cw, cptr, cmem, crel, x, v, w)
 
 
 @njit(cache=True)
@@ -241,7 +215,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
             wtype, wgeo, wvel, wkn, wptr, widx, wforce,
             cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel,
             f, tq, x_ref, acc, wsum,
-            tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends):
+            tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends, kc_ptr, kc_idx):
     """Run up to nsteps velocity-Verlet steps; stop early (return the count) when a particle
     has moved half_skin since the contact list was built, or a position is not finite.
 
@@ -252,7 +226,8 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
     threads each step is one parallel region in which each thread computes the pairs of the
     particles it owns and kicks them (dem.owned; the ranges ``tp`` and the thread pair lists
     ``bl_*``, ``cl_*`` of :func:`dem.owned.thread_ranges` / :func:`dem.owned.pair_lists`; bcross,
-    ccross, pends: the crossing bonds, contacts and their end particles).
+    ccross, pends: the crossing bonds, contacts and their end particles; kc_idx[kc_ptr[t]:kc_ptr[t+1]]
+    the clumps whose members thread t owns, kc_idx[kc_ptr[nthr]:] the others, kicked after the region).
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
     wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
@@ -328,8 +303,19 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                            bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
                            wtype, wgeo, wkn, wptr, widx, wrow,
                            f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, damp)
+                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, damp,
+                           cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx)
             wall_reactions(wtype, wptr, wrow, wforce)
+            if has_clumps:
+                # the clumps with members on two threads (the others were kicked in the region)
+                rest = kc_idx[kc_ptr[nthr]:]
+                if last:
+                    acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                    place_clump_members_in(rest, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+                else:
+                    acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                    acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                    drift_clumps_in(rest, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
             d = 0.0
             for t in range(nthr):
                 d += damp[t]
@@ -361,25 +347,22 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
             # trapezoidal work of the wall on the particles: -(reaction) . v_wall dt
             acc[1] -= 0.5 * ((wold[wl, 0] + wforce[wl, 0]) * wvel[wl, 0]
                              + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
-        if last:
-            if has_clumps:
+        if has_clumps and not par:
+            if last:
                 acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
                 place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+            else:
+                acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+        if last:
             return s + 1
-        if has_clumps:
-            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-            drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
     return nsteps
 
 
 @njit(cache=True)
 def drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt):
-    for c in range(cx.shape[0]):
-        cx[c, 0] += dt * cv[c, 0]
-        cx[c, 1] += dt * cv[c, 1]
-        cth[c] += dt * cw[c]
-    place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+    drift_clumps_in(np.arange(cx.shape[0]), cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
 
 
 @njit(cache=True)

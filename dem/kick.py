@@ -1,8 +1,10 @@
 """The half kick of velocity-Verlet with local non-viscous damping, one degree of freedom at a time
-(PC2004 Eq. 2; Cundall 1987): F_d = F - alpha |F| sign(v), component by component; shared by
-dem.integrate and dem.owned."""
+(PC2004 Eq. 2; Cundall 1987): F_d = F - alpha |F| sign(v), component by component; and the rigid
+clumps' kick and drift. Shared by dem.integrate and dem.owned."""
 
 from __future__ import annotations
+
+import math
 
 from numba import njit
 
@@ -84,3 +86,57 @@ def kick_range(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt, lo, hi):
         e += de
         damp += e * half_dt
     return damp
+
+
+@njit(cache=True)
+def kick_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
+    """Half kick of the clumps ``clumps`` (indices): the members' forces and torques summed about the
+    clump centre, damped as one body. Returns the work done by damping (J per m)."""
+    damp = 0.0
+    for q in range(clumps.shape[0]):
+        c = clumps[q]
+        fx = 0.0
+        fy = 0.0
+        t = 0.0
+        for k in range(cptr[c], cptr[c + 1]):
+            p = cmem[k]
+            fx += f[p, 0]
+            fy += f[p, 1]
+            t += tq[p] + (x[p, 0] - cx[c, 0]) * f[p, 1] - (x[p, 1] - cx[c, 1]) * f[p, 0]
+        fdx = _damped(fx, cv[c, 0], alpha)
+        fdy = _damped(fy, cv[c, 1], alpha)
+        md = _damped(t, cw[c], alpha)
+        damp += (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
+        cv[c, 0] += half_dt * fdx * c_inv_m[c]
+        cv[c, 1] += half_dt * fdy * c_inv_m[c]
+        cw[c] += half_dt * md * c_inv_i[c]
+    return damp
+
+
+@njit(cache=True)
+def place_clump_members_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w):
+    """Members of the clumps ``clumps`` follow their clump: x = X + R(theta) r0, v = V + w x (x - X)."""
+    for q in range(clumps.shape[0]):
+        c = clumps[q]
+        cs = math.cos(cth[c])
+        sn = math.sin(cth[c])
+        for k in range(cptr[c], cptr[c + 1]):
+            p = cmem[k]
+            rx = cs * crel[k, 0] - sn * crel[k, 1]
+            ry = sn * crel[k, 0] + cs * crel[k, 1]
+            x[p, 0] = cx[c, 0] + rx
+            x[p, 1] = cx[c, 1] + ry
+            v[p, 0] = cv[c, 0] - cw[c] * ry
+            v[p, 1] = cv[c, 1] + cw[c] * rx
+            w[p] = cw[c]
+
+
+@njit(cache=True)
+def drift_clumps_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w, dt):
+    """Drift of the clumps ``clumps`` and their members."""
+    for q in range(clumps.shape[0]):
+        c = clumps[q]
+        cx[c, 0] += dt * cv[c, 0]
+        cx[c, 1] += dt * cv[c, 1]
+        cth[c] += dt * cw[c]
+    place_clump_members_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w)

@@ -31,7 +31,7 @@ from numba import njit, prange
 from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN, K_KNB,
                     bond_law, twin)
 from .contacts import contact_law, pair_family, wall_overlap
-from .kick import kick_drift_flat, kick_range, sum4
+from .kick import drift_clumps_in, kick_clumps_in, kick_drift_flat, kick_range, place_clump_members_in, sum4
 
 #: entry flags of a thread's pair list: add the row into the first end, into the second end;
 #: read the pair from the copies (a crossing pair); write the pair's state, row and break record
@@ -75,6 +75,21 @@ def pair_lists(n: int, pi: np.ndarray, pj: np.ndarray, tp: np.ndarray):
     return ptr, idx[order], flag[order], k[cross], ends
 
 
+def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
+    """(kc_ptr (T+1), kc_idx): kc_idx[kc_ptr[t]:kc_ptr[t+1]] the clumps all of whose members thread t
+    owns (kicked in the region, :func:`_owned_step`), kc_idx[kc_ptr[T]:] the clumps with members on two
+    threads (kicked after it)."""
+    nthr = len(tp) - 1
+    nc = len(cptr_c) - 1
+    owner = np.repeat(np.arange(nthr, dtype=np.int64), np.diff(tp))
+    thr = np.empty(nc, np.int64)
+    for c in range(nc):
+        o = owner[cmem[cptr_c[c]:cptr_c[c + 1]]]
+        thr[c] = o[0] if len(o) and np.all(o == o[0]) else nthr
+    idx = np.argsort(thr, kind="stable").astype(np.int64)
+    return np.searchsorted(thr[idx], np.arange(nthr + 1)).astype(np.int64), idx
+
+
 def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 x, v, w, r, inv_m, inv_i, active, pfam,
                 bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
@@ -82,14 +97,16 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
                 wtype, wgeo, wkn, wptr, widx, wrow,
                 f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, damp):
+                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, damp,
+                cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx):
     """One step's forces and kick, thread t on its particles [tp[t], tp[t+1]) (module docstring).
 
     ``last``: the second half kick only (the state is left on-step); otherwise the second half kick
     of this step, the first of the next and the drift. damp[t] = thread t's damping work. wrow[k] =
     (F_x, F_y, touching) of wall candidate k on its particle (the walls' reactions are summed from
     it after the region, in candidate order). The g_* arrays are the copies of the crossing pairs'
-    ends and states (:func:`take_copies`)."""
+    ends and states (:func:`take_copies`). The clumps kc_idx[kc_ptr[t]:kc_ptr[t+1]], whose members
+    thread t owns, are kicked (and drifted) by it after its particles."""
     for t in prange(nthr):
         plo = tp[t]
         phi = tp[t + 1]
@@ -211,6 +228,16 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
             kick_drift_flat(w[plo:phi], th[plo:phi], tq[plo:phi], inv_i[plo:phi], active[plo:phi], alpha, half_dt,
                             dt, eb1[plo:phi])
             damp[t] = (sum4(eb2[2 * plo:2 * phi]) + sum4(eb1[plo:phi])) * half_dt
+        # the clumps of the own particles (their members are not kicked above: not free)
+        if kc_ptr[t + 1] > kc_ptr[t]:
+            own = kc_idx[kc_ptr[t]:kc_ptr[t + 1]]
+            if last:
+                damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                place_clump_members_in(own, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+            else:
+                damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                drift_clumps_in(own, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
 
 
 @njit(cache=True)
