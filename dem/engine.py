@@ -277,14 +277,15 @@ class Simulation:
     def _thread_lists(self) -> tuple:
         """The owned ranges and the threads' bond and contact lists of the multi-thread step (dem.owned),
         for ``self.threads``: (tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends,
-        kc_ptr, kc_idx).
+        pe_ptr, kc_ptr, kc_idx).
         The bond lists are kept (bonds are never removed, broken ones stay in place); the contact
         lists follow the contact list (rebuilt with it)."""
         nthr = self.threads
         if nthr <= 1:
             z = np.zeros(0, np.int64)
-            return (np.array([0, self.n], np.int64), z, z, np.zeros(0, np.uint8), z, z, z, np.zeros(0, np.uint8), z, z,
-                    np.zeros(2, np.int64), z)
+            zu, zi = np.zeros(1, np.uint64), np.zeros(0, np.uint32)
+            return (np.array([0, self.n], np.int64), zu, zi, np.zeros(0, np.uint8), z, zu, zi, np.zeros(0, np.uint8), z, z,
+                    np.zeros(2, np.int64), np.zeros(2, np.int64), z)
         if getattr(self, "_tl_threads", None) != nthr:
             self._tl_threads = nthr
             self._tp = thread_ranges(self.n, self.bi, self.bj, nthr)
@@ -295,8 +296,9 @@ class Simulation:
             self._cl_of = self.ci
             self._cl = pair_lists(self.n, self.ci, self.cj, self._tp)
             self._pends = np.union1d(self._bl[4], self._cl[4]).astype(np.int64)
+            self._pe_ptr = np.searchsorted(self._pends, self._tp).astype(np.int64)
         bl, cl = self._bl, self._cl
-        return (self._tp, bl[0], bl[1], bl[2], bl[3], cl[0], cl[1], cl[2], cl[3], self._pends, *self._kc)
+        return (self._tp, bl[0], bl[1], bl[2], bl[3], cl[0], cl[1], cl[2], cl[3], self._pends, self._pe_ptr, *self._kc)
 
     def run_steps(self, nsteps: int, chunk: int = 200):
         """Advance nsteps steps (contact lists rebuilt at least every ``chunk`` steps)."""

@@ -37,7 +37,7 @@ from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass
 from .contacts import contact_forces, contact_pass, wall_forces
 from .kick import (_damped, _damped_kick, drift_clumps_in, kick_clumps_in, kick_drift_flat,  # noqa: F401 (re-exported)
                    kick_range, place_clump_members_in, sum4)
-from .owned import owned_step_par, take_copies, wall_reactions
+from .owned import copy_particles, owned_step_par, take_copies, wall_reactions
 
 
 @njit(cache=True)
@@ -215,7 +215,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
             wtype, wgeo, wvel, wkn, wptr, widx, wforce,
             cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel,
             f, tq, x_ref, acc, wsum,
-            tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends, kc_ptr, kc_idx):
+            tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends, pe_ptr, kc_ptr, kc_idx):
     """Run up to nsteps velocity-Verlet steps; stop early (return the count) when a particle
     has moved half_skin since the contact list was built, or a position is not finite.
 
@@ -226,7 +226,8 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
     threads each step is one parallel region in which each thread computes the pairs of the
     particles it owns and kicks them (dem.owned; the ranges ``tp`` and the thread pair lists
     ``bl_*``, ``cl_*`` of :func:`dem.owned.thread_ranges` / :func:`dem.owned.pair_lists`; bcross,
-    ccross, pends: the crossing bonds, contacts and their end particles; kc_idx[kc_ptr[t]:kc_ptr[t+1]]
+    ccross, pends: the crossing bonds, contacts and their end particles, pends[pe_ptr[t]:pe_ptr[t+1]]
+    thread t's; kc_idx[kc_ptr[t]:kc_ptr[t+1]]
     the clumps whose members thread t owns, kc_idx[kc_ptr[nthr]:] the others, kicked after the region).
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
@@ -259,15 +260,15 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
     nb_g = bi.shape[0] if par else 0
     nc_g = ci.shape[0] if par else 0
     ng = n if par else 0
-    gx = np.empty((ng, 2))
-    gv = np.empty((ng, 2))
-    gw = np.empty(ng)
-    g_pb_ok = np.empty(nb_g, pb_ok.dtype)
-    g_cb_ok = np.empty(nb_g, cb_ok.dtype)
-    g_pb_fs = np.empty(nb_g)
-    g_pb_m = np.empty(nb_g)
-    g_c_fs = np.empty(nb_g)
-    g_cfs = np.empty(nc_g)
+    gx = np.empty((2, ng, 2))        # two buffers: step s reads buffer s & 1 and writes the other
+    gv = np.empty((2, ng, 2))
+    gw = np.empty((2, ng))
+    g_pb_ok = np.empty((2, nb_g), pb_ok.dtype)
+    g_cb_ok = np.empty((2, nb_g), cb_ok.dtype)
+    g_pb_fs = np.empty((2, nb_g))
+    g_pb_m = np.empty((2, nb_g))
+    g_c_fs = np.empty((2, nb_g))
+    g_cfs = np.empty((2, nc_g))
     wrow = np.zeros((widx.shape[0], 3))
     damp = np.zeros(nthr)
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
@@ -278,6 +279,9 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
     if has_clumps:
         acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
         drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+    if par:
+        take_copies(0, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, c_fs, cfs,
+                    gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs)
     for s in range(nsteps):
         for wl in range(nw):
             wgeo[wl, 0] += dt * wvel[wl, 0]
@@ -294,8 +298,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                     break
         if par:
             # forces, walls and the particles' kick in one parallel region (dem.owned)
-            take_copies(pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, c_fs, cfs,
-                        gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs)
+            rb = s & 1
             owned_step_par(nthr, last, tp, dt, alpha, half_dt, step0 + s,
                            x, v, w, r, inv_m, inv_i, active, pfam,
                            bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
@@ -303,7 +306,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                            bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
                            wtype, wgeo, wkn, wptr, widx, wrow,
                            f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, damp,
+                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
                            cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx)
             wall_reactions(wtype, wptr, wrow, wforce)
             if has_clumps:
@@ -316,6 +319,10 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                     acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
                     acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
                     drift_clumps_in(rest, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+                # their members moved after the threads took their copies: copy them again
+                for q in range(rest.shape[0]):
+                    c = rest[q]
+                    copy_particles(cmem[cptr_c[c]:cptr_c[c + 1]], 1 - rb, x, v, w, gx, gv, gw)
             d = 0.0
             for t in range(nthr):
                 d += damp[t]

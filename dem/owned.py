@@ -52,7 +52,7 @@ def thread_ranges(n: int, bi: np.ndarray, bj: np.ndarray, nthreads: int) -> np.n
 def pair_lists(n: int, pi: np.ndarray, pj: np.ndarray, tp: np.ndarray):
     """Each thread's pairs (bonds or contacts with ends pi, pj) for the owned ranges tp.
 
-    Returns (ptr (T+1), idx (int64), flag (uint8), crossing pair indices, particles at crossing pairs):
+    Returns (ptr (T+1, uint64), idx (uint32), flag (uint8), crossing pair indices, particles at crossing pairs):
     thread t's entries are idx[ptr[t]:ptr[t+1]], in increasing pair order, with ADD_I / ADD_J /
     CROSSING / WRITE flags (module docstring)."""
     nthr = len(tp) - 1
@@ -70,9 +70,10 @@ def pair_lists(n: int, pi: np.ndarray, pj: np.ndarray, tp: np.ndarray):
                            np.full(int(cross.sum()), ADD_I | CROSSING | WRITE),
                            np.full(int(cross.sum()), ADD_J | CROSSING)]).astype(np.uint8)
     order = np.lexsort((idx, thr))
-    ptr = np.searchsorted(thr[order], np.arange(nthr + 1)).astype(np.int64)
+    # unsigned pointers and indices: numba wraps a signed index round at every access (docs/dem-speed.md)
+    ptr = np.searchsorted(thr[order], np.arange(nthr + 1)).astype(np.uint64)
     ends = np.unique(np.concatenate([pi[cross], pj[cross]]))
-    return ptr, idx[order], flag[order], k[cross], ends
+    return ptr, idx[order].astype(np.uint32), flag[order], k[cross], ends
 
 
 def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
@@ -97,7 +98,7 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
                 wtype, wgeo, wkn, wptr, widx, wrow,
                 f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, damp,
+                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
                 cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx):
     """One step's forces and kick, thread t on its particles [tp[t], tp[t+1]) (module docstring).
 
@@ -105,7 +106,8 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
     of this step, the first of the next and the drift. damp[t] = thread t's damping work. wrow[k] =
     (F_x, F_y, touching) of wall candidate k on its particle (the walls' reactions are summed from
     it after the region, in candidate order). The g_* arrays are the copies of the crossing pairs'
-    ends and states (:func:`take_copies`). The clumps kc_idx[kc_ptr[t]:kc_ptr[t+1]], whose members
+    ends and states (:func:`take_copies`): this step reads buffer rb and writes buffer 1 - rb (the
+    writer of a crossing pair its new state, each thread its particles pends[pe_ptr[t]:pe_ptr[t+1]]). The clumps kc_idx[kc_ptr[t]:kc_ptr[t+1]], whose members
     thread t owns, are kicked (and drifted) by it after its particles."""
     for t in prange(nthr):
         plo = tp[t]
@@ -122,15 +124,16 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
             j = bj[b]
             fm = bfam[b]
             if fl & CROSSING:
-                pb = g_pb_ok[b] == 1
-                bonded = g_cb_ok[b] == 1
+                pb = g_pb_ok[rb, b] == 1
+                bonded = g_cb_ok[rb, b] == 1
                 (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                    gx[i, 0], gx[i, 1], gx[j, 0], gx[j, 1], gv[i, 0], gv[i, 1], gv[j, 0], gv[j, 1], gw[i], gw[j],
+                    gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0], gv[rb, i, 1], gv[rb, j, 0],
+                    gv[rb, j, 1], gw[rb, i], gw[rb, j],
                     r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
                     table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                    table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, g_c_fs[b], g_pb_fs[b], g_pb_m[b])
-                xa = gx[i, 0]
-                ya = gx[i, 1]
+                    table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b], g_pb_m[rb, b])
+                xa = gx[rb, i, 0]
+                ya = gx[rb, i, 1]
             else:
                 pb = pb_ok[b] == 1
                 bonded = cb_ok[b] == 1
@@ -162,6 +165,14 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 bft[b, 1] = fy
                 bft[b, 2] = ta
                 bft[b, 3] = tb
+                if fl & CROSSING:
+                    # the next step's copy of the crossing bond's state
+                    wb = 1 - rb
+                    g_pb_ok[wb, b] = pb_ok[b]
+                    g_cb_ok[wb, b] = cb_ok[b]
+                    g_pb_fs[wb, b] = pb_fs[b]
+                    g_pb_m[wb, b] = pb_m[b]
+                    g_c_fs[wb, b] = c_fs[b]
             if fl & ADD_I:
                 f[i, 0] -= fx
                 f[i, 1] -= fy
@@ -178,15 +189,18 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
             j = cj[k]
             fm = pair_family(pfam[i], pfam[j])
             if fl & CROSSING:
-                fx, fy, ta, tb, fs = contact_law(gx[i, 0], gx[i, 1], gx[j, 0], gx[j, 1], gv[i, 0], gv[i, 1],
-                                                 gv[j, 0], gv[j, 1], gw[i], gw[j], r[i], r[j], dt,
-                                                 table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU], g_cfs[k])
+                fx, fy, ta, tb, fs = contact_law(gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0],
+                                                 gv[rb, i, 1], gv[rb, j, 0], gv[rb, j, 1], gw[rb, i], gw[rb, j],
+                                                 r[i], r[j], dt, table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU],
+                                                 g_cfs[rb, k])
             else:
                 fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
                                                  v[j, 0], v[j, 1], w[i], w[j], r[i], r[j], dt,
                                                  table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU], cfs[k])
             if fl & WRITE:
                 cfs[k] = fs
+                if fl & CROSSING:
+                    g_cfs[1 - rb, k] = fs
             if fl & ADD_I:
                 fc[i, 0] -= fx
                 fc[i, 1] -= fy
@@ -238,30 +252,41 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
                 damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
                 drift_clumps_in(own, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+        # the next step's copies of the own particles at crossing pairs
+        copy_particles(pends[pe_ptr[t]:pe_ptr[t + 1]], 1 - rb, x, v, w, gx, gv, gw)
 
 
 @njit(cache=True)
-def take_copies(pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, c_fs, cfs,
+def copy_particles(parts, buf, x, v, w, gx, gv, gw):
+    """gx[buf, p], gv[buf, p], gw[buf, p] = the positions, velocities and spins of the particles ``parts``."""
+    for q in range(parts.shape[0]):
+        p = parts[q]
+        gx[buf, p, 0] = x[p, 0]
+        gx[buf, p, 1] = x[p, 1]
+        gv[buf, p, 0] = v[p, 0]
+        gv[buf, p, 1] = v[p, 1]
+        gw[buf, p] = w[p]
+
+
+@njit(cache=True)
+def take_copies(buf, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, c_fs, cfs,
                 gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs):
-    """The copies the crossing pairs are read from (:func:`_owned_step`): their ends' positions,
-    velocities and spins, the bonds' and the contacts' states (full-size arrays, these entries only)."""
-    for q in range(pends.shape[0]):
-        p = pends[q]
-        gx[p, 0] = x[p, 0]
-        gx[p, 1] = x[p, 1]
-        gv[p, 0] = v[p, 0]
-        gv[p, 1] = v[p, 1]
-        gw[p] = w[p]
+    """Buffer ``buf`` of the copies the crossing pairs are read from (:func:`_owned_step`): their ends'
+    positions, velocities and spins, the bonds' and the contacts' states (full-size arrays, these
+    entries only). Taken once at the start of a chunk; within it each step's region writes the next
+    step's buffer (the threads their own particles and the crossing pairs they write), so no thread
+    reads what another writes in the same region and no serial pass moves the copies between cores."""
+    copy_particles(pends, buf, x, v, w, gx, gv, gw)
     for q in range(bcross.shape[0]):
         b = bcross[q]
-        g_pb_ok[b] = pb_ok[b]
-        g_cb_ok[b] = cb_ok[b]
-        g_pb_fs[b] = pb_fs[b]
-        g_pb_m[b] = pb_m[b]
-        g_c_fs[b] = c_fs[b]
+        g_pb_ok[buf, b] = pb_ok[b]
+        g_cb_ok[buf, b] = cb_ok[b]
+        g_pb_fs[buf, b] = pb_fs[b]
+        g_pb_m[buf, b] = pb_m[b]
+        g_c_fs[buf, b] = c_fs[b]
     for q in range(ccross.shape[0]):
         k = ccross[q]
-        g_cfs[k] = cfs[k]
+        g_cfs[buf, k] = cfs[k]
 
 
 @njit(cache=True)
