@@ -28,7 +28,7 @@ from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pair
                        wall_strain_energy)
 from .errors import DemInstabilityError
 from .integrate import advance, critical_timestep, kinetic_energy, place_clump_members
-from .owned import clump_lists, pair_lists, thread_ranges
+from .owned import bond_runs, clump_lists, pair_lists, thread_ranges
 from .stability import spectral_timestep
 
 DEFAULT_ALPHA = 0.7       # local damping (PC2004 use 0.7)
@@ -277,7 +277,7 @@ class Simulation:
     def _thread_lists(self) -> tuple:
         """The owned ranges and the threads' bond and contact lists of the multi-thread step (dem.owned),
         for ``self.threads``: (tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends,
-        pe_ptr, kc_ptr, kc_idx).
+        pe_ptr, kc_ptr, kc_idx, sg_ptr, sg_lo, sg_hi, sg_run).
         The bond lists are kept (bonds are never removed, broken ones stay in place); the contact
         lists follow the contact list (rebuilt with it)."""
         nthr = self.threads
@@ -285,12 +285,13 @@ class Simulation:
             z = np.zeros(0, np.int64)
             zu, zi = np.zeros(1, np.uint64), np.zeros(0, np.uint32)
             return (np.array([0, self.n], np.int64), zu, zi, np.zeros(0, np.uint8), z, zu, zi, np.zeros(0, np.uint8), z, z,
-                    np.zeros(2, np.int64), np.zeros(2, np.int64), z)
+                    np.zeros(2, np.int64), np.zeros(2, np.int64), z, np.zeros(2, np.int64), z, z, np.zeros(0, np.bool_))
         if getattr(self, "_tl_threads", None) != nthr:
             self._tl_threads = nthr
             self._tp = thread_ranges(self.n, self.bi, self.bj, nthr)
             self._bl = pair_lists(self.n, self.bi, self.bj, self._tp)
             self._kc = clump_lists(self._tp, self.cptr_c, self.cmem)
+            self._sg = bond_runs(*self._bl[:3])
             self._cl_of = None
         if self._cl_of is not self.ci:
             self._cl_of = self.ci
@@ -298,7 +299,7 @@ class Simulation:
             self._pends = np.union1d(self._bl[4], self._cl[4]).astype(np.int64)
             self._pe_ptr = np.searchsorted(self._pends, self._tp).astype(np.int64)
         bl, cl = self._bl, self._cl
-        return (self._tp, bl[0], bl[1], bl[2], bl[3], cl[0], cl[1], cl[2], cl[3], self._pends, self._pe_ptr, *self._kc)
+        return (self._tp, bl[0], bl[1], bl[2], bl[3], cl[0], cl[1], cl[2], cl[3], self._pends, self._pe_ptr, *self._kc, *self._sg)
 
     def run_steps(self, nsteps: int, chunk: int = 200):
         """Advance nsteps steps (contact lists rebuilt at least every ``chunk`` steps)."""

@@ -215,7 +215,8 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
             wtype, wgeo, wvel, wkn, wptr, widx, wforce,
             cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel,
             f, tq, x_ref, acc, wsum,
-            tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends, pe_ptr, kc_ptr, kc_idx):
+            tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends, pe_ptr, kc_ptr, kc_idx,
+            sg_ptr, sg_lo, sg_hi, sg_run):
     """Run up to nsteps velocity-Verlet steps; stop early (return the count) when a particle
     has moved half_skin since the contact list was built, or a position is not finite.
 
@@ -228,7 +229,8 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
     ``bl_*``, ``cl_*`` of :func:`dem.owned.thread_ranges` / :func:`dem.owned.pair_lists`; bcross,
     ccross, pends: the crossing bonds, contacts and their end particles, pends[pe_ptr[t]:pe_ptr[t+1]]
     thread t's; kc_idx[kc_ptr[t]:kc_ptr[t+1]]
-    the clumps whose members thread t owns, kc_idx[kc_ptr[nthr]:] the others, kicked after the region).
+    the clumps whose members thread t owns, kc_idx[kc_ptr[nthr]:] the others, kicked after the region;
+    sg_*: the threads' bond entries cut into runs and lists, :func:`dem.owned.bond_runs`).
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
     wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
@@ -307,7 +309,8 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                            wtype, wgeo, wkn, wptr, widx, wrow,
                            f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
                            gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
-                           cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx)
+                           cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx,
+                           sg_ptr, sg_lo, sg_hi, sg_run)
             wall_reactions(wtype, wptr, wrow, wforce)
             if has_clumps:
                 # the clumps with members on two threads (the others were kicked in the region)

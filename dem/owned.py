@@ -6,7 +6,9 @@ reads every bond row a second time. Here each thread instead owns a contiguous r
 (:func:`thread_ranges`) and, in one parallel region per step (:func:`owned_step`):
 
 1. computes every bond and contact with an end it owns, in increasing pair order, adding each
-   pair's force into its own ends as it goes (the one-thread scatter of dem.bonds._bond_pass);
+   pair's force into its own ends as it goes (the one-thread scatter of dem.bonds._bond_pass; the
+   long runs of consecutive inner bonds, most of them, by that pass itself on slices,
+   :func:`bond_runs`);
 2. adds the wall contacts of its particles;
 3. kicks and drifts its particles (the vectorised flat kick, dem.kick.kick_drift_flat).
 
@@ -29,7 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN, K_KNB,
-                    bond_law, twin)
+                    bond_law, bond_pass, twin)
 from .contacts import contact_law, pair_family, wall_overlap
 from .kick import drift_clumps_in, kick_clumps_in, kick_drift_flat, kick_range, place_clump_members_in, sum4
 
@@ -76,6 +78,43 @@ def pair_lists(n: int, pi: np.ndarray, pj: np.ndarray, tp: np.ndarray):
     return ptr, idx[order].astype(np.uint32), flag[order], k[cross], ends
 
 
+#: the shortest run of consecutive inner bonds handed to the one-thread pass (dem.bonds.bond_pass)
+RUN_MIN = 64
+
+
+def bond_runs(ptr: np.ndarray, idx: np.ndarray, flag: np.ndarray, min_run: int = RUN_MIN):
+    """Each thread's bond entries cut into segments, in order: runs of at least ``min_run`` entries
+    that are inner bonds with consecutive indices (computed by the one-thread pass on slices,
+    dem.bonds.bond_pass, with its written-out law) and the entries between them (the owned loop).
+
+    Returns (seg_ptr (T+1), seg_lo, seg_hi, seg_run): thread t's segments are seg_ptr[t]:seg_ptr[t+1],
+    each the entries seg_lo:seg_hi of idx; seg_run marks the runs."""
+    lo_l, hi_l, run_l, sptr = [], [], [], [0]
+    inner = ADD_I | ADD_J | WRITE
+    for t in range(len(ptr) - 1):
+        a, b = int(ptr[t]), int(ptr[t + 1])
+        k = idx[a:b].astype(np.int64)
+        ok = flag[a:b] == inner
+        # cont[q]: entry q continues a run from entry q - 1 (both inner, consecutive bonds)
+        cont = np.zeros(b - a, bool)
+        cont[1:] = ok[1:] & ok[:-1] & (np.diff(k) == 1)
+        pos = 0
+        for s0 in np.nonzero(ok & ~cont)[0]:
+            e0 = s0 + 1
+            while e0 < b - a and cont[e0]:
+                e0 += 1
+            if e0 - s0 >= min_run:
+                if s0 > pos:
+                    lo_l.append(a + pos), hi_l.append(a + s0), run_l.append(False)
+                lo_l.append(a + s0), hi_l.append(a + e0), run_l.append(True)
+                pos = e0
+        if b - a > pos:
+            lo_l.append(a + pos), hi_l.append(b), run_l.append(False)
+        sptr.append(len(lo_l))
+    return (np.array(sptr, np.int64), np.array(lo_l, np.int64), np.array(hi_l, np.int64),
+            np.array(run_l, np.bool_))
+
+
 def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
     """(kc_ptr (T+1), kc_idx): kc_idx[kc_ptr[t]:kc_ptr[t+1]] the clumps all of whose members thread t
     owns (kicked in the region, :func:`_owned_step`), kc_idx[kc_ptr[T]:] the clumps with members on two
@@ -91,6 +130,79 @@ def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
     return np.searchsorted(thr[idx], np.arange(nthr + 1)).astype(np.int64), idx
 
 
+@njit(cache=True)
+def _bond_entries(e0, e1, rb, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+                  bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
+                  gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs):
+    """The thread's bond entries e0:e1 (:func:`pair_lists`' flags): each bond's law (dem.bonds.bond_law),
+    from the copies (buffer rb) for a crossing bond, its state, row and break record written when
+    the entry writes (and, for a crossing bond, its next copy), its force added into the own ends."""
+    for e in range(e0, e1):
+        b = bl_idx[e]
+        fl = bl_flag[e]
+        i = bi[b]
+        j = bj[b]
+        fm = bfam[b]
+        if fl & CROSSING:
+            pb = g_pb_ok[rb, b] == 1
+            bonded = g_cb_ok[rb, b] == 1
+            (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+                gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0], gv[rb, i, 1], gv[rb, j, 0],
+                gv[rb, j, 1], gw[rb, i], gw[rb, j],
+                r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
+                table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
+                table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b], g_pb_m[rb, b])
+            xa = gx[rb, i, 0]
+            ya = gx[rb, i, 1]
+        else:
+            pb = pb_ok[b] == 1
+            bonded = cb_ok[b] == 1
+            (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+                x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], w[i], w[j],
+                r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
+                table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
+                table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, c_fs[b], pb_fs[b], pb_m[b])
+            xa = x[i, 0]
+            ya = x[i, 1]
+        if fl & WRITE:
+            c_fs[b] = cfs_n
+            if pb:
+                pb_fs[b] = pbfs
+                pb_m[b] = pbm
+            if mode != 0:
+                if bonded and not cb_n:
+                    cb_ok[b] = 0
+                    released[b] += rel_cb
+                if pb and not pb_n:
+                    pb_ok[b] = 0
+                    released[b] += rel_pb
+                if broke:
+                    brk_step[b] = step
+                    brk_mode[b] = mode
+                    brk_xy[b, 0] = xa + nx * r[i]
+                    brk_xy[b, 1] = ya + ny * r[i]
+            bft[b, 0] = fx
+            bft[b, 1] = fy
+            bft[b, 2] = ta
+            bft[b, 3] = tb
+            if fl & CROSSING:
+                # the next step's copy of the crossing bond's state
+                wb = 1 - rb
+                g_pb_ok[wb, b] = pb_ok[b]
+                g_cb_ok[wb, b] = cb_ok[b]
+                g_pb_fs[wb, b] = pb_fs[b]
+                g_pb_m[wb, b] = pb_m[b]
+                g_c_fs[wb, b] = c_fs[b]
+        if fl & ADD_I:
+            f[i, 0] -= fx
+            f[i, 1] -= fy
+            tq[i] += ta
+        if fl & ADD_J:
+            f[j, 0] += fx
+            f[j, 1] += fy
+            tq[j] += tb
+
+
 def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 x, v, w, r, inv_m, inv_i, active, pfam,
                 bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
@@ -99,7 +211,7 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 wtype, wgeo, wkn, wptr, widx, wrow,
                 f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
                 gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
-                cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx):
+                cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx, sg_ptr, sg_lo, sg_hi, sg_run):
     """One step's forces and kick, thread t on its particles [tp[t], tp[t+1]) (module docstring).
 
     ``last``: the second half kick only (the state is left on-step); otherwise the second half kick
@@ -116,71 +228,19 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
             f[p, 0] = 0.0
             f[p, 1] = 0.0
             tq[p] = 0.0
-        # bonds, in increasing order, added into the own ends as they go
-        for e in range(bl_ptr[t], bl_ptr[t + 1]):
-            b = bl_idx[e]
-            fl = bl_flag[e]
-            i = bi[b]
-            j = bj[b]
-            fm = bfam[b]
-            if fl & CROSSING:
-                pb = g_pb_ok[rb, b] == 1
-                bonded = g_cb_ok[rb, b] == 1
-                (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                    gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0], gv[rb, i, 1], gv[rb, j, 0],
-                    gv[rb, j, 1], gw[rb, i], gw[rb, j],
-                    r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
-                    table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                    table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b], g_pb_m[rb, b])
-                xa = gx[rb, i, 0]
-                ya = gx[rb, i, 1]
-            else:
-                pb = pb_ok[b] == 1
-                bonded = cb_ok[b] == 1
-                (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                    x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], w[i], w[j],
-                    r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
-                    table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                    table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, c_fs[b], pb_fs[b], pb_m[b])
-                xa = x[i, 0]
-                ya = x[i, 1]
-            if fl & WRITE:
-                c_fs[b] = cfs_n
-                if pb:
-                    pb_fs[b] = pbfs
-                    pb_m[b] = pbm
-                if mode != 0:
-                    if bonded and not cb_n:
-                        cb_ok[b] = 0
-                        released[b] += rel_cb
-                    if pb and not pb_n:
-                        pb_ok[b] = 0
-                        released[b] += rel_pb
-                    if broke:
-                        brk_step[b] = step
-                        brk_mode[b] = mode
-                        brk_xy[b, 0] = xa + nx * r[i]
-                        brk_xy[b, 1] = ya + ny * r[i]
-                bft[b, 0] = fx
-                bft[b, 1] = fy
-                bft[b, 2] = ta
-                bft[b, 3] = tb
-                if fl & CROSSING:
-                    # the next step's copy of the crossing bond's state
-                    wb = 1 - rb
-                    g_pb_ok[wb, b] = pb_ok[b]
-                    g_cb_ok[wb, b] = cb_ok[b]
-                    g_pb_fs[wb, b] = pb_fs[b]
-                    g_pb_m[wb, b] = pb_m[b]
-                    g_c_fs[wb, b] = c_fs[b]
-            if fl & ADD_I:
-                f[i, 0] -= fx
-                f[i, 1] -= fy
-                tq[i] += ta
-            if fl & ADD_J:
-                f[j, 0] += fx
-                f[j, 1] += fy
-                tq[j] += tb
+        # bonds, in increasing order, added into the own ends as they go: runs of inner bonds by the
+        # one-thread pass on slices, the entries between them (crossing bonds among them) here
+        for sg in range(sg_ptr[t], sg_ptr[t + 1]):
+            if sg_run[sg]:
+                b0 = np.int64(bl_idx[sg_lo[sg]])
+                b1 = np.int64(bl_idx[sg_hi[sg] - 1]) + 1
+                bond_pass(x, v, w, r, bi[b0:b1], bj[b0:b1], bfam[b0:b1], bk[b0:b1], pb_ok[b0:b1], cb_ok[b0:b1],
+                          pb_fs[b0:b1], pb_m[b0:b1], c_fs[b0:b1], table, dt, step, bft[b0:b1], brk_step[b0:b1],
+                          brk_mode[b0:b1], brk_xy[b0:b1], released[b0:b1], True, f, tq)
+                continue
+            _bond_entries(sg_lo[sg], sg_hi[sg], rb, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs,
+                          pb_m, c_fs, table, bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
+                          gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs)
         # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)
         for e in range(cl_ptr[t], cl_ptr[t + 1]):
             k = cl_idx[e]

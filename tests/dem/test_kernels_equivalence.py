@@ -112,6 +112,29 @@ def test_thread_lists_cover_every_pair_once():
         thread_ranges(sim.n, sim.bi, sim.bj, 0)
 
 
+@pytest.mark.parametrize("min_run", [1, 64, 10**9])
+def test_bond_runs_cut_each_thread_list_in_order(min_run):
+    """dem.owned.bond_runs: each thread's segments tile its entries in order; a run is at least
+    min_run inner bonds with consecutive indices (what the one-thread pass may take on a slice)."""
+    from dem.owned import ADD_I, ADD_J, WRITE, bond_runs, pair_lists, thread_ranges
+    sim = _violent()
+    for nthr in (1, 2, 3):
+        ptr, idx, flag, _, _ = pair_lists(sim.n, sim.bi, sim.bj, thread_ranges(sim.n, sim.bi, sim.bj, nthr))
+        sptr, lo, hi, run = bond_runs(ptr, idx, flag, min_run)
+        assert len(sptr) == nthr + 1
+        for t in range(nthr):
+            segs = range(sptr[t], sptr[t + 1])
+            edges = [ptr[t]] + [hi[k] for k in segs]
+            assert [lo[k] for k in segs] == edges[:-1] and edges[-1] == ptr[t + 1]
+            for k in segs:
+                if run[k]:
+                    e = slice(lo[k], hi[k])
+                    assert hi[k] - lo[k] >= min_run and np.all(flag[e] == ADD_I | ADD_J | WRITE)
+                    assert np.all(np.diff(idx[e].astype(np.int64)) == 1)
+        if min_run > len(sim.bi):
+            assert not run.any()
+
+
 def test_fast_step_repeats_bit_identically():
     a = _violent()
     b = _violent()
