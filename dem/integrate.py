@@ -35,8 +35,8 @@ from numba import njit, prange
 from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass, contact_stiffness, gather,
                     parallel_bond_geometry, twin)
 from .contacts import contact_forces, contact_pass, wall_forces
-from .kick import (_damped, _damped_kick, drift_clumps_in, kick_clumps_in, kick_drift_flat,  # noqa: F401 (re-exported)
-                   kick_range, place_clump_members_in, sum4)
+from .kick import (_damped, _damped_kick, add_and_clear, drift_clumps_in,  # noqa: F401 (re-exported)
+                   kick_clumps_in, kick_drift_flat, kick_range, place_clump_members_in, sum4)
 from .owned import copy_particles, owned_step_par, take_copies, wall_reactions
 
 
@@ -197,13 +197,7 @@ def add_contact_rows(ci, cj, cft, fc, tc, f, tq):
         fc[j, 0] += cft[k, 0]
         fc[j, 1] += cft[k, 1]
         tc[j] += cft[k, 3]
-    for p in range(f.shape[0]):
-        f[p, 0] += fc[p, 0]
-        f[p, 1] += fc[p, 1]
-        tq[p] += tc[p]
-        fc[p, 0] = 0.0
-        fc[p, 1] = 0.0
-        tc[p] = 0.0
+    add_and_clear(0, f.shape[0], fc, tc, f, tq)
 
 
 @njit(cache=True)

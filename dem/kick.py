@@ -140,3 +140,16 @@ def drift_clumps_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w, dt):
         cx[c, 1] += dt * cv[c, 1]
         cth[c] += dt * cw[c]
     place_clump_members_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w)
+
+
+@njit(cache=True)
+def add_and_clear(lo, hi, fc, tc, f, tq):
+    """f, tq += fc, tc over the particles lo <= p < hi, and fc, tc zeroed there (a particle's contacts'
+    sum added to its bonds' sum, the reference's order)."""
+    for p in range(lo, hi):
+        f[p, 0] += fc[p, 0]
+        f[p, 1] += fc[p, 1]
+        tq[p] += tc[p]
+        fc[p, 0] = 0.0
+        fc[p, 1] = 0.0
+        tc[p] = 0.0

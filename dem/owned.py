@@ -33,7 +33,8 @@ from numba import njit, prange
 from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN, K_KNB,
                     bond_law, bond_pass, twin)
 from .contacts import contact_law, pair_family, wall_overlap
-from .kick import drift_clumps_in, kick_clumps_in, kick_drift_flat, kick_range, place_clump_members_in, sum4
+from .kick import (add_and_clear, drift_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
+                   place_clump_members_in, sum4)
 
 #: entry flags of a thread's pair list: add the row into the first end, into the second end;
 #: read the pair from the copies (a crossing pair); write the pair's state, row and break record
@@ -270,13 +271,7 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 fc[j, 1] += fy
                 tc[j] += tb
         if cl_ptr[nthr] > 0:
-            for p in range(plo, phi):
-                f[p, 0] += fc[p, 0]
-                f[p, 1] += fc[p, 1]
-                tq[p] += tc[p]
-                fc[p, 0] = 0.0
-                fc[p, 1] = 0.0
-                tc[p] = 0.0
+            add_and_clear(plo, phi, fc, tc, f, tq)
         # walls (dem.contacts.wall_forces on the own particles, in the same order)
         for wl in range(wtype.shape[0]):
             for k in range(wptr[wl], wptr[wl + 1]):
