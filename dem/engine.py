@@ -282,10 +282,12 @@ class Simulation:
         lists follow the contact list (rebuilt with it)."""
         nthr = self.threads
         if nthr <= 1:
+            # one thread takes the one-thread step (dem.integrate.advance), not these lists
             z = np.zeros(0, np.int64)
-            zu, zi = np.zeros(1, np.uint64), np.zeros(0, np.uint32)
-            return (np.array([0, self.n], np.int64), zu, zi, np.zeros(0, np.uint8), z, zu, zi, np.zeros(0, np.uint8), z, z,
-                    np.zeros(2, np.int64), np.zeros(2, np.int64), z, np.zeros(2, np.int64), z, z, np.zeros(0, np.bool_))
+            zu, zi, z8 = np.zeros(1, np.uint64), np.zeros(0, np.uint32), np.zeros(0, np.uint8)
+            two = np.zeros(2, np.int64)
+            return (np.array([0, self.n], np.int64), zu, zi, z8, z, zu, zi, z8, z, z, two, two, z, two, z, z,
+                    np.zeros(0, np.bool_))
         if getattr(self, "_tl_threads", None) != nthr:
             self._tl_threads = nthr
             self._tp = thread_ranges(self.n, self.bi, self.bj, nthr)

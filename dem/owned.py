@@ -220,8 +220,10 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
     (F_x, F_y, touching) of wall candidate k on its particle (the walls' reactions are summed from
     it after the region, in candidate order). The g_* arrays are the copies of the crossing pairs'
     ends and states (:func:`take_copies`): this step reads buffer rb and writes buffer 1 - rb (the
-    writer of a crossing pair its new state, each thread its particles pends[pe_ptr[t]:pe_ptr[t+1]]). The clumps kc_idx[kc_ptr[t]:kc_ptr[t+1]], whose members
-    thread t owns, are kicked (and drifted) by it after its particles."""
+    writer of a crossing pair its new state, each thread its particles pends[pe_ptr[t]:pe_ptr[t+1]]).
+    The clumps kc_idx[kc_ptr[t]:kc_ptr[t+1]], whose members thread t owns, are kicked (and drifted)
+    by it after its particles. Thread t's bonds are its segments sg_ptr[t]:sg_ptr[t+1]
+    (:func:`bond_runs`)."""
     for t in prange(nthr):
         plo = tp[t]
         phi = tp[t + 1]
