@@ -1,28 +1,34 @@
 """The step on T threads in one parallel region: each thread owns a range of particles.
 
-The gather step (dem.bonds ``bond_pass_par`` writes one row per bond, ``gather_all_par`` sums each
-particle's rows) needs three parallel regions a step besides the kick's, and its gather pass
-reads every bond row a second time. Here each thread instead owns a contiguous range of particles
-(:func:`thread_ranges`) and, in one parallel region per step (:func:`owned_step`):
+The step it replaced (before 2026-12-14 night) took four parallel regions a step: a bond pass
+writing one row per bond, a contact pass, a gather pass in which every particle read its rows
+back, and the kick, with the walls and clumps serial between them. Here each thread owns a
+contiguous range of particles (:func:`thread_ranges`) and, in one parallel region per step
+(``owned_step_par``, :func:`_owned_step`):
 
 1. computes every bond and contact with an end it owns, in increasing pair order, adding each
    pair's force into its own ends as it goes (the one-thread scatter of dem.bonds._bond_pass; the
    long runs of consecutive inner bonds, most of them, by that pass itself on slices,
    :func:`bond_runs`);
 2. adds the wall contacts of its particles;
-3. kicks and drifts its particles (the vectorised flat kick, dem.kick.kick_drift_flat).
+3. kicks and drifts its particles (the vectorised flat kick, dem.kick.kick_drift_flat) and the
+   clumps all of whose members it owns (:func:`clump_lists`; the others are kicked after the region).
 
 A pair with ends on two threads ("crossing") is computed by both. Both read the pair's state and
-its ends' positions, velocities and spins from copies taken before the region (the other thread
-may already be drifting its particles, or writing the pair's new state); the thread owning the
-pair's first end ("writer") writes the pair's new state, its row and its break record, the other
-only adds the force into its own end. So no two threads write the same memory, and no thread
-reads what another writes in the same region.
+its ends' positions, velocities and spins from copies (the other thread may already be drifting
+its particles, or writing the pair's new state). The copies are double-buffered: step s reads
+buffer s & 1 and writes the other; the thread owning the pair's first end ("writer") writes the
+pair's new state, its row, its break record and its next copy, the other thread only adds the
+force into its own end; each thread copies its own particles at crossing pairs after its kick
+(:func:`take_copies` fills buffer 0 at the start of a chunk). So no two threads write the same
+memory, and no thread reads what another writes in the same region.
 
 Every particle's force is the sum of its bonds' rows in increasing bond order, then its contacts'
 rows (summed apart, in increasing contact order) added, then its walls in wall order: the order of
 the one-thread step, so the state is bit-identical to it (and to dem.integrate.advance_reference)
 on any number of threads; only the damping work, a diagnostic, is summed in another order.
+Measured (bench/dem_ab.py, docs/dem-speed.md): 0.91 x the time of the four-region step on the
+coarse segment, 0.87 at default, 0.84 on the fine matrix bar (two threads).
 """
 
 from __future__ import annotations
