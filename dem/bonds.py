@@ -259,8 +259,9 @@ def gather(n, ptr, pair, side, pforce, ptorque, f, tq, add):
 # bit-identical, tests/dem/test_kernels_equivalence.py), with what does not change during a run
 # computed once per bond (d0 and the two stiffnesses that need a division by r_A + r_B; the shear
 # ones are one more division each, cheaper than streaming them from memory), narrower index
-# types and the law on scalars (:func:`bond_law`), which the one-thread pass (:func:`_bond_pass`)
-# and the threads' owned step (dem.owned) both inline.
+# types. The one-thread pass (:func:`_bond_pass`) writes the law out in its loop; the threads'
+# step (dem.owned) hands its long runs of inner bonds to that pass and computes the rest (the
+# crossing bonds among them) with the same law on scalars (:func:`bond_law`).
 K_D0, K_KN, K_KNB = range(3)
 
 
@@ -304,8 +305,9 @@ def bond_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, d0, kn, knb
              knks, mu, cbsig, cbtau, lam, pbknks, pbsig, pbtau, pb, bonded, cfs0, pbfs0, pbm0):
     """One bond's step on scalars only (what :func:`bond_update` does, operation for operation, with
     the per-bond constants d0, k_n, k_n of the parallel bond of :func:`bond_constants` and the
-    family's table values): the bond law of the step's kernels (:func:`_bond_pass`,
-    dem.owned). Scalars in and out, so a serial loop that inlines it pays no reference counting.
+    family's table values): the bond law of the threads' step for the entries it does not hand to
+    :func:`_bond_pass` (dem.owned). Scalars in and out, so a serial loop that inlines it pays no
+    reference counting.
 
     pb, bonded: whether the parallel bond and the contact bond are intact before the step; cfs0,
     pbfs0, pbm0: the contact's shear force and the parallel bond's shear force and moment before.
@@ -370,7 +372,7 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
     """All bonds: :func:`bond_update` with the per-bond constants ``bk`` (:func:`bond_constants`);
     bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]).
 
-    ``scatter`` (serial twin only: the parallel one would race) also adds each bond's row into
+    ``scatter`` (the pass runs serial; in parallel it would race) also adds each bond's row into
     the particles' forces pf and torques ptq (zeroed by the caller) as it goes, in increasing
     bond order: the same sums, in the same order, as :func:`gather_all` over the bond CSR
     (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass.
@@ -460,11 +462,5 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
             ptq[j] += bft[b, 3]
 
 
-bond_pass, bond_pass_par = twin(_bond_pass)
-
-
-def pair_codes(n: int, pi: np.ndarray, pj: np.ndarray):
-    """:func:`particle_csr` in one uint32 array: (ptr (n+1) int64, 2 * pair + side); unsigned, so
-    that the pair index ``code >> 1`` is never wrapped round (see dem.engine, the narrow copies)."""
-    ptr, pair, side = particle_csr(n, pi, pj)
-    return ptr, (2 * pair + side).astype(np.uint32)
+#: serial only: the threads' step calls it per thread (dem.owned), so no parallel twin
+bond_pass = njit(cache=True)(_bond_pass)

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics, twin
+from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics
 
 WALL_CIRCLE, WALL_PLANE = 0, 1
 
@@ -268,7 +268,8 @@ def _contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft):
         cft[k, 3] = tb
 
 
-contact_pass, contact_pass_par = twin(_contact_pass)
+#: serial only (the one-thread step; the threads' step computes its contacts in dem.owned)
+contact_pass = njit(cache=True)(_contact_pass)
 
 
 @njit(cache=True)

@@ -23,7 +23,7 @@ import os
 import numba
 import numpy as np
 
-from .bonds import bond_constants, bond_strain_energy, pair_codes
+from .bonds import bond_constants, bond_strain_energy, particle_csr
 from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pairs, wall_candidates_nb,
                        wall_strain_energy)
 from .errors import DemInstabilityError
@@ -125,8 +125,8 @@ class Simulation:
         self.brk_mode = np.zeros(nb, np.int64)
         self.brk_xy = np.zeros((nb, 2))
         self.released = np.zeros(nb)
-        self.bptr, self.bcode = pair_codes(n, self.bi, self.bj)
-        self.bpair, self.bside = self.bcode.astype(np.int64) >> 1, self.bcode.astype(np.int64) & 1
+        # each particle's bonds in increasing bond order (the reference step's gather, find_pairs)
+        self.bptr, self.bpair, self.bside = particle_csr(n, self.bi, self.bj)
         # clumps
         nc = len(model.clump_grain)
         self.cx = model.clump_x.copy()
@@ -301,7 +301,7 @@ class Simulation:
             self._pends = np.union1d(self._bl[4], self._cl[4]).astype(np.int64)
             self._pe_ptr = np.searchsorted(self._pends, self._tp).astype(np.int64)
         bl, cl = self._bl, self._cl
-        return (self._tp, bl[0], bl[1], bl[2], bl[3], cl[0], cl[1], cl[2], cl[3], self._pends, self._pe_ptr, *self._kc, *self._sg)
+        return (self._tp, *bl[:4], *cl[:4], self._pends, self._pe_ptr, *self._kc, *self._sg)
 
     def run_steps(self, nsteps: int, chunk: int = 200):
         """Advance nsteps steps (contact lists rebuilt at least every ``chunk`` steps)."""
