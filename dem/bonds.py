@@ -368,9 +368,11 @@ def bond_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, d0, kn, knb
 
 
 def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
-               bft, brk_step, brk_mode, brk_xy, released, scatter, pf, ptq):
+               bft, brk_step, brk_mode, brk_xy, released, scatter, pf, ptq, rows=True):
     """All bonds: :func:`bond_update` with the per-bond constants ``bk`` (:func:`bond_constants`);
-    bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]).
+    bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]), written only if ``rows`` (the
+    steps call it with rows on the last step of a chunk only: nothing reads the rows within a
+    chunk, and the 32-byte store per bond and step is a tenth of the pass's memory traffic).
 
     ``scatter`` (the pass runs serial; in parallel it would race) also adds each bond's row into
     the particles' forces pf and torques ptq (zeroed by the caller) as it goes, in increasing
@@ -449,17 +451,22 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
         fn = fnc + fnp
         fs = fsc + fsp
         # force on j: -F_n n + F_s t, t = (-n_y, n_x)
-        bft[b, 0] = -fn * nx - fs * ny
-        bft[b, 1] = -fn * ny + fs * nx
-        bft[b, 2] = -fs * ra - mp
-        bft[b, 3] = -fs * rb + mp
+        fx = -fn * nx - fs * ny
+        fy = -fn * ny + fs * nx
+        ta = -fs * ra - mp
+        tb = -fs * rb + mp
+        if rows:
+            bft[b, 0] = fx
+            bft[b, 1] = fy
+            bft[b, 2] = ta
+            bft[b, 3] = tb
         if scatter:
-            pf[i, 0] -= bft[b, 0]
-            pf[i, 1] -= bft[b, 1]
-            ptq[i] += bft[b, 2]
-            pf[j, 0] += bft[b, 0]
-            pf[j, 1] += bft[b, 1]
-            ptq[j] += bft[b, 3]
+            pf[i, 0] -= fx
+            pf[i, 1] -= fy
+            ptq[i] += ta
+            pf[j, 0] += fx
+            pf[j, 1] += fy
+            ptq[j] += tb
 
 
 #: serial only: the threads' step calls it per thread (dem.owned), so no parallel twin

@@ -17,6 +17,7 @@ when
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 
@@ -308,10 +309,18 @@ class Simulation:
         before = numba.get_num_threads()
         # more owned ranges than numba threads (a test of dem.owned) run on the threads there are
         numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
+        # no cyclic garbage collection between chunks: the loop makes next to no garbage, and a
+        # full collection over the heap of numba, scipy and the model (every few hundred chunks)
+        # ran on the main thread while the other one spun at the next step's region
+        # (0.7 % of the coarse two-thread step under perf, 2026-12-15)
+        gc_was = gc.isenabled()
+        gc.disable()
         try:
             self._run_steps(nsteps, chunk)
         finally:
             numba.set_num_threads(before)
+            if gc_was:
+                gc.enable()
 
     def _run_steps(self, nsteps, chunk):
         self._last_steps = nsteps

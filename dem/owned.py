@@ -138,12 +138,13 @@ def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
 
 
 @njit(cache=True)
-def _bond_entries(e0, e1, rb, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
                   bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
                   gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs):
     """The thread's bond entries e0:e1 (:func:`pair_lists`' flags): each bond's law (dem.bonds.bond_law),
     from the copies (buffer rb) for a crossing bond, its state, row and break record written when
-    the entry writes (and, for a crossing bond, its next copy), its force added into the own ends."""
+    the entry writes (and, for a crossing bond, its next copy; the row only if ``rows``, on a chunk's
+    last step, as dem.bonds._bond_pass), its force added into the own ends."""
     for e in range(e0, e1):
         b = bl_idx[e]
         fl = bl_flag[e]
@@ -188,10 +189,11 @@ def _bond_entries(e0, e1, rb, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_
                     brk_mode[b] = mode
                     brk_xy[b, 0] = xa + nx * r[i]
                     brk_xy[b, 1] = ya + ny * r[i]
-            bft[b, 0] = fx
-            bft[b, 1] = fy
-            bft[b, 2] = ta
-            bft[b, 3] = tb
+            if rows:
+                bft[b, 0] = fx
+                bft[b, 1] = fy
+                bft[b, 2] = ta
+                bft[b, 3] = tb
             if fl & CROSSING:
                 # the next step's copy of the crossing bond's state
                 wb = 1 - rb
@@ -245,9 +247,9 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 b1 = np.int64(bl_idx[sg_hi[sg] - 1]) + 1
                 bond_pass(x, v, w, r, bi[b0:b1], bj[b0:b1], bfam[b0:b1], bk[b0:b1], pb_ok[b0:b1], cb_ok[b0:b1],
                           pb_fs[b0:b1], pb_m[b0:b1], c_fs[b0:b1], table, dt, step, bft[b0:b1], brk_step[b0:b1],
-                          brk_mode[b0:b1], brk_xy[b0:b1], released[b0:b1], True, f, tq)
+                          brk_mode[b0:b1], brk_xy[b0:b1], released[b0:b1], True, f, tq, last)
                 continue
-            _bond_entries(sg_lo[sg], sg_hi[sg], rb, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs,
+            _bond_entries(sg_lo[sg], sg_hi[sg], rb, last, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs,
                           pb_m, c_fs, table, bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs)
         # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)

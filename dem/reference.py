@@ -49,3 +49,6 @@ def run_steps_reference(sim, nsteps: int, chunk: int = 200) -> None:
         sim.step += got
         done += got
         sim.check()
+    # the bonds' rows of the last step, where the engine keeps them (Simulation.bft)
+    sim.bft[:, 0:2] = bforce
+    sim.bft[:, 2:4] = btorque

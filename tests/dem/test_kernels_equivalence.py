@@ -16,7 +16,7 @@ from dem.reference import run_steps_reference
 from dem.virtual.common import make_simulation
 
 STATE = ("x", "v", "th", "w", "f", "tq", "pb_fs", "pb_m", "c_fs", "pb_ok", "cb_ok", "brk_step", "brk_mode", "brk_xy",
-         "released", "cfs", "ci", "cj", "wforce", "wgeo", "cx", "cv", "cth", "cw")
+         "released", "cfs", "ci", "cj", "wforce", "wgeo", "cx", "cv", "cth", "cw", "bft")
 
 
 def _violent(seed=3, params="starting"):
