@@ -53,6 +53,24 @@ def kick_drift_flat(v, x, f, inv_m, active, alpha, half_dt, dt, eb):
 
 
 @njit(cache=True)
+def zero_flat(a):
+    """a[:] = 0 on a flat (contiguous 1D) array; vectorised, as :func:`kick_drift_flat` (the (n, 2)
+    loop over range(lo, hi) was scalar with its index wrapped round, 1 ns a particle on the coarse
+    segment under perf, 2026-12-15)."""
+    for q in range(a.shape[0]):
+        a[q] = 0.0
+
+
+@njit(cache=True)
+def add_clear_flat(f, fc):
+    """f += fc, then fc = 0, element by element on flat arrays of one length (:func:`add_and_clear`'s
+    operations, vectorised)."""
+    for q in range(f.shape[0]):
+        f[q] += fc[q]
+        fc[q] = 0.0
+
+
+@njit(cache=True)
 def sum4(a):
     """a.sum() with four running sums (independent chains: four times the throughput of one)."""
     s0 = 0.0

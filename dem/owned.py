@@ -39,8 +39,8 @@ from numba import njit, prange
 from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN, K_KNB,
                     bond_law, bond_pass, twin)
 from .contacts import contact_law, pair_family, wall_overlap
-from .kick import (add_and_clear, drift_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
-                   place_clump_members_in, sum4)
+from .kick import (add_clear_flat, drift_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
+                   place_clump_members_in, sum4, zero_flat)
 
 #: entry flags of a thread's pair list: add the row into the first end, into the second end;
 #: read the pair from the copies (a crossing pair); write the pair's state, row and break record
@@ -235,10 +235,9 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
     for t in prange(nthr):
         plo = tp[t]
         phi = tp[t + 1]
-        for p in range(plo, phi):
-            f[p, 0] = 0.0
-            f[p, 1] = 0.0
-            tq[p] = 0.0
+        # on flat views (f1 is f's): vectorised
+        zero_flat(f1[2 * plo:2 * phi])
+        zero_flat(tq[plo:phi])
         # bonds, in increasing order, added into the own ends as they go: runs of inner bonds by the
         # one-thread pass on slices, the entries between them (crossing bonds among them) here
         for sg in range(sg_ptr[t], sg_ptr[t + 1]):
@@ -281,7 +280,9 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 fc[j, 1] += fy
                 tc[j] += tb
         if cl_ptr[nthr] > 0:
-            add_and_clear(plo, phi, fc, tc, f, tq)
+            # f, tq += the contacts' sums, which are zeroed for the next step (dem.kick.add_and_clear)
+            add_clear_flat(f1[2 * plo:2 * phi], fc.reshape(fc.size)[2 * plo:2 * phi])
+            add_clear_flat(tq[plo:phi], tc[plo:phi])
         # walls (dem.contacts.wall_forces on the own particles, in the same order)
         for wl in range(wtype.shape[0]):
             for k in range(wptr[wl], wptr[wl + 1]):
