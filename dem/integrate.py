@@ -36,7 +36,7 @@ from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass
                     parallel_bond_geometry, twin)
 from .contacts import contact_forces, contact_pass, wall_forces
 from .kick import (_damped, _damped_kick, add_and_clear, drift_clumps_in,  # noqa: F401 (re-exported)
-                   kick_clumps_in, kick_drift_flat, kick_range, place_clump_members_in, sum4)
+                   kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range, place_clump_members_in, sum4)
 from .owned import copy_particles, owned_step_par, take_copies, wall_reactions
 
 
@@ -267,6 +267,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
     g_cfs = np.empty((2, nc_g))
     wrow = np.zeros((widx.shape[0], 3))
     damp = np.zeros(nthr)
+    all_clumps = np.arange(cx.shape[0])      # the one-thread step's clump kernels run on every clump
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
     if par:
         acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
@@ -313,8 +314,9 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                     acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
                     place_clump_members_in(rest, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
                 else:
-                    acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                    acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                    d1, d2 = kick2_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                    acc[0] += d1
+                    acc[0] += d2
                     drift_clumps_in(rest, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
                 # their members moved after the threads took their copies: copy them again
                 for q in range(rest.shape[0]):
@@ -353,12 +355,15 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                              + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
         if has_clumps and not par:
             if last:
-                acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+                acc[0] += kick_clumps_in(all_clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha,
+                                         half_dt)
+                place_clump_members_in(all_clumps, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
             else:
-                acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+                d1, d2 = kick2_clumps_in(all_clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha,
+                                         half_dt)
+                acc[0] += d1
+                acc[0] += d2
+                drift_clumps_in(all_clumps, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
         if last:
             return s + 1
     return nsteps

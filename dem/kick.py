@@ -132,6 +132,41 @@ def kick_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, a
 
 
 @njit(cache=True)
+def kick2_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
+    """:func:`kick_clumps_in` twice in a row (the second half kick of a step and the first of the
+    next, on the same forces), the members' sums taken once: a kick moves no particle, so the second
+    call's sums are the first's, and the clumps' velocities get the same operations in the same
+    order (the same bits). Returns the two calls' damping works."""
+    damp1 = 0.0
+    damp2 = 0.0
+    for q in range(clumps.shape[0]):
+        c = clumps[q]
+        fx = 0.0
+        fy = 0.0
+        t = 0.0
+        for k in range(cptr[c], cptr[c + 1]):
+            p = cmem[k]
+            fx += f[p, 0]
+            fy += f[p, 1]
+            t += tq[p] + (x[p, 0] - cx[c, 0]) * f[p, 1] - (x[p, 1] - cx[c, 1]) * f[p, 0]
+        fdx = _damped(fx, cv[c, 0], alpha)
+        fdy = _damped(fy, cv[c, 1], alpha)
+        md = _damped(t, cw[c], alpha)
+        damp1 += (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
+        cv[c, 0] += half_dt * fdx * c_inv_m[c]
+        cv[c, 1] += half_dt * fdy * c_inv_m[c]
+        cw[c] += half_dt * md * c_inv_i[c]
+        fdx = _damped(fx, cv[c, 0], alpha)
+        fdy = _damped(fy, cv[c, 1], alpha)
+        md = _damped(t, cw[c], alpha)
+        damp2 += (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
+        cv[c, 0] += half_dt * fdx * c_inv_m[c]
+        cv[c, 1] += half_dt * fdy * c_inv_m[c]
+        cw[c] += half_dt * md * c_inv_i[c]
+    return damp1, damp2
+
+
+@njit(cache=True)
 def place_clump_members_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w):
     """Members of the clumps ``clumps`` follow their clump: x = X + R(theta) r0, v = V + w x (x - X)."""
     for q in range(clumps.shape[0]):

@@ -39,7 +39,7 @@ from numba import njit, prange
 from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN, K_KNB,
                     bond_law, bond_pass, twin)
 from .contacts import contact_law, pair_family, wall_overlap
-from .kick import (add_clear_flat, drift_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
+from .kick import (add_clear_flat, drift_clumps_in, kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
                    place_clump_members_in, sum4, zero_flat)
 
 #: entry flags of a thread's pair list: add the row into the first end, into the second end;
@@ -315,8 +315,9 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
                 place_clump_members_in(own, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
             else:
-                damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                d1, d2 = kick2_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                damp[t] += d1
+                damp[t] += d2
                 drift_clumps_in(own, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
         # the next step's copies of the own particles at crossing pairs
         copy_particles(pends[pe_ptr[t]:pe_ptr[t + 1]], 1 - rb, x, v, w, gx, gv, gw)
