@@ -28,7 +28,7 @@ from .bonds import bond_constants, bond_strain_energy, particle_csr
 from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pairs, wall_candidates_nb,
                        wall_strain_energy)
 from .errors import DemInstabilityError
-from .integrate import advance, critical_timestep, kinetic_energy, place_clump_members
+from .integrate import advance, critical_timestep, kinetic_energy, max_shift2, place_clump_members, state_scan
 from .owned import bond_runs, clump_lists, pair_lists, thread_ranges
 from .stability import spectral_timestep
 
@@ -240,8 +240,7 @@ class Simulation:
         reset, and the particles' force sums are the same (up to the sign of a zero)."""
         if not (self.list_reuse and getattr(self, "_list_built", False)):
             return False
-        d2 = (self.x[:, 0] - self.x_ref[:, 0]) ** 2 + (self.x[:, 1] - self.x_ref[:, 1]) ** 2
-        return bool(d2.max(initial=0.0) < (0.5 * self.skin) ** 2)
+        return bool(max_shift2(self.x, self.x_ref) < (0.5 * self.skin) ** 2)
 
     def _rebuild_walls(self, margin):
         self.wptr, self.widx = wall_candidates_nb(self.x, self.r, self.wtype, self.wgeo, float(margin))
@@ -352,10 +351,11 @@ class Simulation:
 
     def check(self):
         """Raise DemInstabilityError on non-finite state, energy created, or escaping particles."""
-        if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.v))):
+        finite, outside = state_scan(self.x, self.v, self.active, self.box_lo, self.box_hi)
+        if not finite:
             raise DemInstabilityError(f"step {self.step}: a position or velocity is not finite (dt = {self.dt:.3e} s)")
-        out = np.any((self.x < self.box_lo) | (self.x > self.box_hi), axis=1) & (self.active == 1)
-        if out.any():
+        if outside:
+            out = np.any((self.x < self.box_lo) | (self.x > self.box_hi), axis=1) & (self.active == 1)
             # Spall is physical: a disc, or a small fragment of discs still bonded to each other, flung
             # off the specimen after breakage is frozen (the whole fragment) and counted. A disc outside
             # the box that is bonded to a large part of the specimen (more than FRAGMENT_MAX of the

@@ -375,6 +375,34 @@ def drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt):
 
 
 @njit(cache=True)
+def state_scan(x, v, active, box_lo, box_hi):
+    """One pass over the particles for the engine's check between chunks: (every position and
+    velocity finite, some free particle outside the box [box_lo, box_hi]). What the numpy test
+    found, in one loop instead of six array passes (0.25 ms a chunk on the coarse segment)."""
+    finite = True
+    out = False
+    for p in range(x.shape[0]):
+        a0 = x[p, 0]
+        a1 = x[p, 1]
+        if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(v[p, 0]) and math.isfinite(v[p, 1])):
+            finite = False
+        elif active[p] == 1 and (a0 < box_lo[0] or a0 > box_hi[0] or a1 < box_lo[1] or a1 > box_hi[1]):
+            out = True
+    return finite, out
+
+
+@njit(cache=True)
+def max_shift2(x, x_ref):
+    """The largest squared displacement of a particle from x_ref (m^2)."""
+    d = 0.0
+    for p in range(x.shape[0]):
+        d2 = (x[p, 0] - x_ref[p, 0]) ** 2 + (x[p, 1] - x_ref[p, 1]) ** 2
+        if d2 > d:
+            d = d2
+    return d
+
+
+@njit(cache=True)
 def kinetic_energy(v, w, m, mom_i, active, cv, cw, c_m, c_i):
     e = 0.0
     for p in range(v.shape[0]):
