@@ -369,7 +369,9 @@ def bond_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, d0, kn, knb
 
 def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
                bft, brk_step, brk_mode, brk_xy, released, scatter, pf, ptq, rows=True):
-    """All bonds: :func:`bond_update` with the per-bond constants ``bk`` (:func:`bond_constants`);
+    """All bonds: :func:`bond_update` with the per-bond constants ``bk`` (:func:`bond_constants`),
+    on flat views of the positions, velocities and forces (x, v, pf of length 2n: x[2p], x[2p + 1]):
+    a 2D index multiplies by the run-time row length, a flat one shifts;
     bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]), written only if ``rows`` (the
     steps call it with rows on the last step of a chunk only: nothing reads the rows within a
     chunk, and the 32-byte store per bond and step is a tenth of the pass's memory traffic).
@@ -391,8 +393,10 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
         j = bj[b]
         ra = r[i]
         rb = r[j]
-        d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
-                                              v[j, 0], v[j, 1], w[i], w[j], ra, rb, dt)
+        i2 = 2 * i
+        j2 = 2 * j
+        d, nx, ny, dus, dth = pair_kinematics(x[i2], x[i2 + 1], x[j2], x[j2 + 1], v[i2], v[i2 + 1],
+                                              v[j2], v[j2 + 1], w[i], w[j], ra, rb, dt)
         gap = d - bk[b, K_D0]
         f = bfam[b]
         pb = pb_ok[b] == 1
@@ -446,8 +450,8 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
         if had_tension and not pb and not bonded:
             brk_step[b] = step
             brk_mode[b] = last_mode
-            brk_xy[b, 0] = x[i, 0] + nx * ra
-            brk_xy[b, 1] = x[i, 1] + ny * ra
+            brk_xy[b, 0] = x[i2] + nx * ra
+            brk_xy[b, 1] = x[i2 + 1] + ny * ra
         fn = fnc + fnp
         fs = fsc + fsp
         # force on j: -F_n n + F_s t, t = (-n_y, n_x)
@@ -461,11 +465,11 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
             bft[b, 2] = ta
             bft[b, 3] = tb
         if scatter:
-            pf[i, 0] -= fx
-            pf[i, 1] -= fy
+            pf[i2] -= fx
+            pf[i2 + 1] -= fy
             ptq[i] += ta
-            pf[j, 0] += fx
-            pf[j, 1] += fy
+            pf[j2] += fx
+            pf[j2 + 1] += fy
             ptq[j] += tb
 
 
