@@ -370,7 +370,8 @@ def bond_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, d0, kn, knb
 def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
                bft, brk_step, brk_mode, brk_xy, released, scatter, pf, ptq, rows=True):
     """All bonds: :func:`bond_update` with the per-bond constants ``bk`` (:func:`bond_constants`),
-    on flat views of the positions, velocities and forces (x, v, pf of length 2n: x[2p], x[2p + 1]):
+    on flat views of the positions, velocities and forces (x, v, pf of length 2n: x[2p], x[2p + 1])
+    and of ``bk`` (3 nb: bk[3b + K_D0]):
     a 2D index multiplies by the run-time row length, a flat one shifts;
     bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]), written only if ``rows`` (the
     steps call it with rows on the last step of a chunk only: nothing reads the rows within a
@@ -397,13 +398,14 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
         j2 = 2 * j
         d, nx, ny, dus, dth = pair_kinematics(x[i2], x[i2 + 1], x[j2], x[j2 + 1], v[i2], v[i2 + 1],
                                               v[j2], v[j2 + 1], w[i], w[j], ra, rb, dt)
-        gap = d - bk[b, K_D0]
+        b3 = 3 * b
+        gap = d - bk[b3 + K_D0]
         f = bfam[b]
         pb = pb_ok[b] == 1
         bonded = cb_ok[b] == 1
         had_tension = pb or bonded
         last_mode = 0
-        kn = bk[b, K_KN]
+        kn = bk[b3 + K_KN]
         # x / 1.0 == x exactly: skip the division when the ratio is 1 (it is in every parameter
         # file so far), bit-identical either way
         ratio = table[f, C_KNKS]
@@ -427,7 +429,7 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
             rad = table[f, C_LAM] * min(ra, rb)
             area = 2.0 * rad
             inertia = 2.0 / 3.0 * rad**3
-            knb = bk[b, K_KNB]
+            knb = bk[b3 + K_KNB]
             kna = knb * area
             ratio = table[f, C_PBKNKS]
             ksa = (knb if ratio == 1.0 else knb / ratio) * area

@@ -333,7 +333,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                 f[p, 0] = 0.0
                 f[p, 1] = 0.0
                 tq[p] = 0.0
-            bond_pass(x1, v1, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step0 + s,
+            bond_pass(x1, v1, w, r, bi, bj, bfam, bk.reshape(bk.size), pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step0 + s,
                       bft, brk_step, brk_mode, brk_xy, released, True, f1, tq, last)
             if has_contacts:
                 contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft)

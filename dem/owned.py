@@ -244,9 +244,10 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
             if sg_run[sg]:
                 b0 = np.int64(bl_idx[sg_lo[sg]])
                 b1 = np.int64(bl_idx[sg_hi[sg] - 1]) + 1
-                bond_pass(x1, v1, w, r, bi[b0:b1], bj[b0:b1], bfam[b0:b1], bk[b0:b1], pb_ok[b0:b1], cb_ok[b0:b1],
-                          pb_fs[b0:b1], pb_m[b0:b1], c_fs[b0:b1], table, dt, step, bft[b0:b1], brk_step[b0:b1],
-                          brk_mode[b0:b1], brk_xy[b0:b1], released[b0:b1], True, f1, tq, last)
+                bond_pass(x1, v1, w, r, bi[b0:b1], bj[b0:b1], bfam[b0:b1], bk.reshape(bk.size)[3 * b0:3 * b1],
+                          pb_ok[b0:b1], cb_ok[b0:b1], pb_fs[b0:b1], pb_m[b0:b1], c_fs[b0:b1], table, dt, step,
+                          bft[b0:b1], brk_step[b0:b1], brk_mode[b0:b1], brk_xy[b0:b1], released[b0:b1], True, f1, tq,
+                          last)
                 continue
             _bond_entries(sg_lo[sg], sg_hi[sg], rb, last, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs,
                           pb_m, c_fs, table, bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
