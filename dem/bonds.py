@@ -300,7 +300,7 @@ def bond_constants(r, bi, bj, bfam, bd0, table):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")     # no zero tests, as bond_pass (below)
 def bond_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, d0, kn, knb,
              knks, mu, cbsig, cbtau, lam, pbknks, pbsig, pbtau, pb, bonded, cfs0, pbfs0, pbm0):
     """One bond's step on scalars only (what :func:`bond_update` does, operation for operation, with
@@ -476,4 +476,8 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
 
 
 #: serial only: the threads' step calls it per thread (dem.owned), so no parallel twin
-bond_pass = njit(cache=True)(_bond_pass)
+#: error_model="numpy": no zero test before each of the pass's six divisions (numba's default puts one
+#: there to raise ZeroDivisionError). Two bonded discs at zero distance give non-finite forces, and the
+#: engine's check after the chunk stops the run with DemInstabilityError (tests/dem/test_integration.py).
+#: A/B 0.972-0.980 (coarse one and two threads, default two; 2026-12-15, states equal)
+bond_pass = njit(cache=True, error_model="numpy")(_bond_pass)

@@ -137,7 +137,7 @@ def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
     return np.searchsorted(thr[idx], np.arange(nthr + 1)).astype(np.int64), idx
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")     # as dem.bonds.bond_pass: a zero distance ends in the engine's check
 def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
                   bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
                   gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs):

@@ -123,3 +123,22 @@ def test_a_large_bonded_part_outside_the_box_is_an_instability(start_params):
     sim.x[top] += np.array([0.0, 10e-3])
     with pytest.raises(DemInstabilityError, match="bonded to more than 1% of the specimen"):
         sim.check()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_bonded_discs_at_zero_distance_stop_the_run_clearly(start_params, threads):
+    """The bond passes divide by the distance without a zero test (dem.bonds.bond_pass and the
+    threads' entry loop, error_model="numpy"): two bonded discs put on top of each other must end the
+    run with DemInstabilityError naming the non-finite state, not a ZeroDivisionError or a silent
+    number. On two threads the bond is one whose ends two threads own (the entry loop's path)."""
+    sim = _sim(start_params, alpha=0.7)
+    sim.threads = threads
+    if threads == 1:
+        b = int(np.nonzero(sim.pb_ok == 1)[0][0])
+    else:
+        sim._rebuild(sim.skin)
+        cross = sim._thread_lists()[4]
+        b = int(cross[sim.pb_ok[cross] == 1][0])
+    sim.x[sim.bj[b]] = sim.x[sim.bi[b]]
+    with pytest.raises(DemInstabilityError, match="not finite"):
+        sim.run_steps(50)
