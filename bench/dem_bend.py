@@ -48,7 +48,8 @@ sim.run_steps(400)
 warm = time.perf_counter() - t_import
 load0 = os.getloadavg()[0]
 rec = api.run(layout, "bend", res, 0, progress=False, vtk=False, checkpoint=None)
-print(json.dumps({"wall_s": rec.wall_s, "warmup_s": warm, "trs_mpa": rec.trs_mpa, "peak_force_n": rec.peak_force_n,
+import dem as _dem
+print(json.dumps({"dem_file": _dem.__file__, "wall_s": rec.wall_s, "warmup_s": warm, "trs_mpa": rec.trs_mpa, "peak_force_n": rec.peak_force_n,
                   "stiffness_n_per_mm": rec.stiffness_n_per_mm, "steps": rec.extra["steps"],
                   "n_particles": rec.extra["model"].get("n_particles"), "threads": rec.extra["threads"],
                   "loadavg_1min_before": load0, "loadavg_1min_after": os.getloadavg()[0],
@@ -62,10 +63,14 @@ def bench_one(case: str, resolution: str, threads: int, root: str | None = None)
     env = dict(os.environ, DTRS_DEM_THREADS=str(threads), NUMBA_NUM_THREADS=str(max(threads, 1)))
     root = root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    proc = subprocess.run([sys.executable, "-c", _CHILD, case, resolution], env=env, capture_output=True, text=True)
+    # cwd=root: ``python -c`` puts the working directory first on sys.path, ahead of PYTHONPATH, so
+    # run from another checkout the child would import that checkout's dem (it did until 2026-12-15)
+    proc = subprocess.run([sys.executable, "-c", _CHILD, case, resolution], env=env, capture_output=True, text=True,
+                          cwd=root)
     if proc.returncode != 0:
         raise RuntimeError(f"bend {case} {resolution} on {threads} threads failed:\n{proc.stderr[-3000:]}")
     row = json.loads(proc.stdout.strip().splitlines()[-1])
+    row["dem_imported_from"] = row.pop("dem_file", None)
     row.update({"case": case, "resolution": resolution, "threads_asked": threads,
                 "target_s": TARGET_S.get(resolution) if threads == 2 else None})
     row["steps_per_s"] = row["steps"] / row["wall_s"]
