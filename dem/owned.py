@@ -141,8 +141,8 @@ def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
 def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
                   bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
                   gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs):
-    """The thread's bond entries e0:e1 (:func:`pair_lists`' flags): each bond's law (dem.bonds.bond_law),
-    from the copies (buffer rb) for a crossing bond, its state, row and break record written when
+    """The thread's bond entries e0:e1 (:func:`pair_lists`' flags), on flat views of x, v, f (2n) and
+    bk (3 nb) as dem.bonds._bond_pass: each bond's law (dem.bonds.bond_law), from the copies (buffer rb) for a crossing bond, its state, row and break record written when
     the entry writes (and, for a crossing bond, its next copy; the row only if ``rows``, on a chunk's
     last step, as dem.bonds._bond_pass), its force added into the own ends."""
     for e in range(e0, e1):
@@ -157,7 +157,7 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
             (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
                 gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0], gv[rb, i, 1], gv[rb, j, 0],
                 gv[rb, j, 1], gw[rb, i], gw[rb, j],
-                r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
+                r[i], r[j], dt, bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS], table[fm, C_MU],
                 table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
                 table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b], g_pb_m[rb, b])
             xa = gx[rb, i, 0]
@@ -166,12 +166,13 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
             pb = pb_ok[b] == 1
             bonded = cb_ok[b] == 1
             (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], w[i], w[j],
-                r[i], r[j], dt, bk[b, K_D0], bk[b, K_KN], bk[b, K_KNB], table[fm, C_KNKS], table[fm, C_MU],
+                x[2 * i], x[2 * i + 1], x[2 * j], x[2 * j + 1], v[2 * i], v[2 * i + 1], v[2 * j], v[2 * j + 1], w[i],
+                w[j],
+                r[i], r[j], dt, bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS], table[fm, C_MU],
                 table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
                 table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, c_fs[b], pb_fs[b], pb_m[b])
-            xa = x[i, 0]
-            ya = x[i, 1]
+            xa = x[2 * i]
+            ya = x[2 * i + 1]
         if fl & WRITE:
             c_fs[b] = cfs_n
             if pb:
@@ -203,12 +204,12 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
                 g_pb_m[wb, b] = pb_m[b]
                 g_c_fs[wb, b] = c_fs[b]
         if fl & ADD_I:
-            f[i, 0] -= fx
-            f[i, 1] -= fy
+            f[2 * i] -= fx
+            f[2 * i + 1] -= fy
             tq[i] += ta
         if fl & ADD_J:
-            f[j, 0] += fx
-            f[j, 1] += fy
+            f[2 * j] += fx
+            f[2 * j + 1] += fy
             tq[j] += tb
 
 
@@ -249,8 +250,9 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                           bft[b0:b1], brk_step[b0:b1], brk_mode[b0:b1], brk_xy[b0:b1], released[b0:b1], True, f1, tq,
                           last)
                 continue
-            _bond_entries(sg_lo[sg], sg_hi[sg], rb, last, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs,
-                          pb_m, c_fs, table, bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
+            _bond_entries(sg_lo[sg], sg_hi[sg], rb, last, step, dt, x1, v1, w, r, bi, bj, bfam, bk.reshape(bk.size),
+                          pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, bft, brk_step, brk_mode, brk_xy, released, bl_idx,
+                          bl_flag, f1, tq,
                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs)
         # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)
         for e in range(cl_ptr[t], cl_ptr[t + 1]):
