@@ -3,6 +3,8 @@
     .venv/bin/python bench/dem_ab.py --base-root /path/to/other/checkout
         [--cases verify-30-40-c50:coarse,verify-30-40-c50:default,matrix:default,matrix:fine]
         [--threads 2] [--rounds 8] [--out bench/dem_ab.json]
+    .venv/bin/python bench/dem_ab.py --base-root /path/to/other/checkout --bend verify-30-40-c50:coarse
+        [--rounds 3] [--out bench/dem_ab_bend.json]
 
 Whole-run timings on this shared VM move by up to 40 % between minutes (docs/dem-speed.md), more
 than most changes to the step. This benchmark removes most of that: the other checkout's ``dem``
@@ -35,8 +37,13 @@ def main(argv=None):
     ap.add_argument("--cases", default="verify-30-40-c50:coarse,verify-30-40-c50:default,matrix:default,matrix:fine")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--rounds", type=int, default=8)
-    ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "dem_ab.json"))
+    ap.add_argument("--bend", default=None, metavar="CASE:RES",
+                    help="instead of blocks of steps: whole bends (dem.api.run, as `dtrs run`) alternately, --rounds "
+                         "each, their wall times and records compared (default file bench/dem_ab_bend.json)")
+    ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    here = os.path.dirname(os.path.abspath(__file__))
+    args.out = args.out or os.path.join(here, "dem_ab_bend.json" if args.bend else "dem_ab.json")
     src = os.path.join(args.base_root, "dem")
     if not os.path.isfile(os.path.join(src, "engine.py")):
         raise SystemExit(f"--base-root {args.base_root!r}: no dem/engine.py there; allowed a dtrs checkout")
@@ -59,6 +66,8 @@ def main(argv=None):
     from cases import get_layout
     from dem import params as P
 
+    if args.bend:
+        return _bends(args, tmp)
     doc = P.load()[0]
     rows = []
     for name, res in cases:
@@ -99,6 +108,47 @@ def main(argv=None):
     out = {"benchmark": "dem step A/B, interleaved in one process", "base_root": os.path.abspath(args.base_root),
            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
            "machine": {"cpus": os.cpu_count(), "platform": platform.platform()}, "rows": rows}
+    tmpf = args.out + ".tmp"
+    with open(tmpf, "w") as fh:
+        json.dump(out, fh, indent=1)
+    os.replace(tmpf, args.out)
+    shutil.rmtree(tmp, ignore_errors=True)
+    print(f"wrote {args.out}")
+
+
+def _bends(args, tmp):
+    """Whole bends of the two checkouts' dem, alternately in this process (after one of each for the
+    caches); the records must be equal (TRS, steps, the force curve)."""
+    import dem.api as new_api
+    import dem_base.api as base_api
+    from cases import get_layout
+    name, _, res = args.bend.partition(":")
+    if res not in BLOCK:
+        raise SystemExit(f"--bend {args.bend!r}: resolution {res!r}; allowed {sorted(BLOCK)}")
+    layout = get_layout(name)
+    for api in (base_api, new_api):
+        api.run(layout, "bend", res, 0, progress=False, vtk=False, checkpoint=None)
+    walls = {"base": [], "this": []}
+    recs = {}
+    for _ in range(args.rounds):
+        for key, api in (("base", base_api), ("this", new_api)):
+            t0 = time.perf_counter()
+            recs[key] = api.run(layout, "bend", res, 0, progress=False, vtk=False, checkpoint=None)
+            walls[key].append(time.perf_counter() - t0)
+            print(f"{key:4s} {walls[key][-1]:7.2f} s  TRS {recs[key].trs_mpa}", flush=True)
+    same = (recs["base"].trs_mpa == recs["this"].trs_mpa and recs["base"].extra["steps"] == recs["this"].extra["steps"]
+            and recs["base"].force_n == recs["this"].force_n)
+    ratios = [a / b for a, b in zip(walls["this"], walls["base"])]
+    import numpy as np
+    out = {"benchmark": "dem whole bends A/B, alternated in one process", "base_root": os.path.abspath(args.base_root),
+           "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "case": name, "resolution": res,
+           "threads": args.threads, "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+           "base_wall_s": walls["base"], "this_wall_s": walls["this"],
+           "median_ratio_this_over_base": float(np.median(ratios)), "records_equal": bool(same),
+           "trs_mpa": recs["this"].trs_mpa, "steps": recs["this"].extra["steps"]}
+    print(f"{args.bend} threads={args.threads}: this/base {out['median_ratio_this_over_base']:.3f} (median of "
+          f"{args.rounds}), this {min(walls['this']):.2f}-{max(walls['this']):.2f} s, base "
+          f"{min(walls['base']):.2f}-{max(walls['base']):.2f} s, records equal: {same}")
     tmpf = args.out + ".tmp"
     with open(tmpf, "w") as fh:
         json.dump(out, fh, indent=1)
