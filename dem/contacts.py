@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics
+from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics, twin
 
 WALL_CIRCLE, WALL_PLANE = 0, 1
 
@@ -54,11 +54,52 @@ def _is_bonded(i, j, bptr, bpair, bi, bj):
     return False
 
 
+def _pair_sweep(write, x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs, head, nxt, cx, cy, nx, ny,
+                count, fill, ci, cj, cfs):
+    """One sweep of :func:`find_pairs` over the particles: count each particle's pairs (``write``
+    False) or write them into its slice fill[i]: of ci, cj, cfs. A particle's pairs depend on it
+    alone, so the parallel twin gives the same list."""
+    for i in prange(x.shape[0]):
+        for oy in range(-1, 2):
+            yy = cy[i] + oy
+            if yy < 0 or yy >= ny:
+                continue
+            for ox in range(-1, 2):
+                xx = cx[i] + ox
+                if xx < 0 or xx >= nx:
+                    continue
+                j = head[yy * nx + xx]
+                while j >= 0:
+                    if j > i and (body[i] < 0 or body[i] != body[j]):
+                        dx = x[j, 0] - x[i, 0]
+                        dy = x[j, 1] - x[i, 1]
+                        lim = r[i] + r[j] + skin
+                        if dx * dx + dy * dy < lim * lim and not _is_bonded(i, j, bptr, bpair, bi, bj):
+                            if not write:
+                                count[i] += 1
+                            else:
+                                k = fill[i]
+                                ci[k] = i
+                                cj[k] = j
+                                for q in range(old_ptr[i], old_ptr[i + 1]):
+                                    if old_j[q] == j:
+                                        cfs[k] = old_fs[q]
+                                        break
+                                fill[i] += 1
+                    j = nxt[j]
+
+
+_pair_sweep_ser, _pair_sweep_par = twin(_pair_sweep)
+
+
 @njit(cache=True)
-def find_pairs(x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs):
+def find_pairs(x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs, par=False):
     """Verlet list of unbonded pairs (i < j) closer than r_i + r_j + skin, grouped by i.
 
-    Returns (ci, cj, cfs, ptr_by_i) with shear forces carried over from the old list."""
+    Returns (ci, cj, cfs, ptr_by_i) with shear forces carried over from the old list. ``par``: the
+    two sweeps over the particles on the numba threads (the same list, bit for bit; the rebuild
+    runs on the main thread between chunks while the other thread would wait: 1.6 ms at coarse,
+    282 times in a coarse bend)."""
     n = x.shape[0]
     rmax = 0.0
     x0 = np.inf
@@ -76,44 +117,30 @@ def find_pairs(x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs):
     ny = max(1, int((y1 - y0) / cell) + 1)
     head, nxt, cx, cy = _cells(x, cell, x0, y0, nx, ny)
     count = np.zeros(n + 1, np.int64)
-    for sweep in range(2):
-        if sweep == 1:
-            ptr = np.zeros(n + 1, np.int64)
-            for i in range(n):
-                ptr[i + 1] = ptr[i] + count[i]
-            m = ptr[n]
-            ci = np.empty(m, np.int64)
-            cj = np.empty(m, np.int64)
-            cfs = np.zeros(m)
-            fill = ptr[:-1].copy()
-        for i in range(n):
-            for oy in range(-1, 2):
-                yy = cy[i] + oy
-                if yy < 0 or yy >= ny:
-                    continue
-                for ox in range(-1, 2):
-                    xx = cx[i] + ox
-                    if xx < 0 or xx >= nx:
-                        continue
-                    j = head[yy * nx + xx]
-                    while j >= 0:
-                        if j > i and (body[i] < 0 or body[i] != body[j]):
-                            dx = x[j, 0] - x[i, 0]
-                            dy = x[j, 1] - x[i, 1]
-                            lim = r[i] + r[j] + skin
-                            if dx * dx + dy * dy < lim * lim and not _is_bonded(i, j, bptr, bpair, bi, bj):
-                                if sweep == 0:
-                                    count[i] += 1
-                                else:
-                                    k = fill[i]
-                                    ci[k] = i
-                                    cj[k] = j
-                                    for q in range(old_ptr[i], old_ptr[i + 1]):
-                                        if old_j[q] == j:
-                                            cfs[k] = old_fs[q]
-                                            break
-                                    fill[i] += 1
-                        j = nxt[j]
+    fill = np.zeros(n, np.int64)
+    ci = np.empty(0, np.int64)
+    cj = np.empty(0, np.int64)
+    cfs = np.zeros(0)
+    if par:
+        _pair_sweep_par(False, x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs, head, nxt, cx, cy, nx,
+                        ny, count, fill, ci, cj, cfs)
+    else:
+        _pair_sweep_ser(False, x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs, head, nxt, cx, cy, nx,
+                        ny, count, fill, ci, cj, cfs)
+    ptr = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        ptr[i + 1] = ptr[i] + count[i]
+    m = ptr[n]
+    ci = np.empty(m, np.int64)
+    cj = np.empty(m, np.int64)
+    cfs = np.zeros(m)
+    fill = ptr[:-1].copy()
+    if par:
+        _pair_sweep_par(True, x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs, head, nxt, cx, cy, nx, ny,
+                        count, fill, ci, cj, cfs)
+    else:
+        _pair_sweep_ser(True, x, r, skin, body, bptr, bpair, bi, bj, old_ptr, old_j, old_fs, head, nxt, cx, cy, nx, ny,
+                        count, fill, ci, cj, cfs)
     return ci, cj, cfs, ptr
 
 

@@ -251,7 +251,8 @@ class Simulation:
         self._list_built = True
         old_ptr, old_j, old_fs = self.cptr_i, self.cj, self.cfs
         self.ci, self.cj, self.cfs, self.cptr_i = find_pairs(self.x, self.r, self.skin, self.body, self.bptr,
-                                                             self.bpair, self.bi, self.bj, old_ptr, old_j, old_fs)
+                                                             self.bpair, self.bi, self.bj, old_ptr, old_j, old_fs,
+                                                             getattr(self, "threads", 1) > 1)
         self._rebuild_walls(margin)
         self.x_ref = self.x.copy()
 

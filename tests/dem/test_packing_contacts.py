@@ -77,6 +77,10 @@ def test_cell_list_finds_every_unbonded_pair():
     cfs[:] = np.arange(len(cfs))
     ci2, cj2, cfs2, _ = find_pairs(x, r, skin, -np.ones(n, np.int64), bptr, bpair, bi, bj, ptr, cj, cfs)
     assert np.array_equal(cfs2, cfs)
+    # the parallel sweeps (par=True, the engine's on two threads) give the same list, in the same order
+    ci3, cj3, cfs3, ptr3 = find_pairs(x, r, skin, -np.ones(n, np.int64), bptr, bpair, bi, bj, ptr, cj, cfs, True)
+    assert np.array_equal(ci3, ci2) and np.array_equal(cj3, cj2) and np.array_equal(cfs3, cfs2)
+    assert np.array_equal(ptr3, ptr)
 
 
 def test_restrict_wall_keeps_a_wall_on_the_chosen_discs_only(start_params):
