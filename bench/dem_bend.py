@@ -1,7 +1,7 @@
 """Benchmark of a whole DEM three-point bend of a segment: wall time after JIT, on 1 and 2 threads.
 
     .venv/bin/python bench/dem_bend.py [--case verify-30-40-c50] [--resolutions coarse,default]
-                                       [--threads 1,2] [--root CHECKOUT] [--out bench/dem_bend.json]
+                                       [--threads 1,2] [--repeat 3] [--root CHECKOUT] [--out bench/dem_bend.json]
 
 Issue 3's targets: the coarse bend of a 50 % segment in under 20 s of wall time after JIT
 compilation on 2 cores, the default one in under 3 minutes. Each (resolution, threads) runs in
@@ -13,7 +13,10 @@ packing is built (or loaded from the packing cache); then ``dem.api.run`` is tim
 stiffness are kept beside the time, so a faster run that changed the numbers shows.
 
 Not a timed test: the machine is shared, so the 1-minute load average before and after each run
-is recorded; a run with another busy process on the other core is not a 2-core measurement.
+is recorded; a run with another busy process on the other core is not a 2-core measurement. Each
+(resolution, threads) runs ``--repeat`` times (3) and the target is judged on the median: this VM
+has spells 20-40 % slower that last tens of seconds, and a single run may land in one (on
+2026-12-15 two of 34 coarse two-thread runs did, at 21.5 and 23.5 s, among runs of 16.0-19.6 s).
 """
 
 from __future__ import annotations
@@ -77,29 +80,59 @@ def bench_one(case: str, resolution: str, threads: int, root: str | None = None)
     return row
 
 
+def _print_run(case, res, threads, r):
+    tgt = "" if r["target_s"] is None else (f"  target {r['target_s']:.0f} s: "
+                                           + ("met" if r["wall_s"] < r["target_s"] else "NOT met"))
+    print(f"{case} {res:8s} threads={threads} n={r['n_particles']} steps={r['steps']}  "
+          f"wall {r['wall_s']:7.1f} s ({r['steps_per_s']:.0f} steps/s)  TRS {r['trs_mpa']:.2f} MPa{tgt}"
+          f"  (load avg {r['loadavg_1min_before']:.2f} -> {r['loadavg_1min_after']:.2f})", flush=True)
+
+
+def _summary(res, threads, walls, target):
+    """The repeated runs of one (resolution, threads): median, range, the target judged on the median."""
+    import statistics
+    med = statistics.median(walls)
+    row = {"resolution": res, "threads": threads, "runs": len(walls), "median_wall_s": med,
+           "min_wall_s": min(walls), "max_wall_s": max(walls), "target_s": target,
+           "target_met_on_median": None if target is None else med < target,
+           "runs_over_target": None if target is None else sum(w >= target for w in walls)}
+    if len(walls) > 1:
+        print(f"  {res} threads={threads}: median of {len(walls)} {med:.1f} s (min {min(walls):.1f}, max "
+              f"{max(walls):.1f})" + ("" if target is None else f"; target {target:.0f} s "
+                                      + ("met" if med < target else "NOT met") + " on the median, "
+                                      f"{row['runs_over_target']} run(s) over"), flush=True)
+    return row
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="verify-30-40-c50")
     ap.add_argument("--resolutions", default="coarse,default")
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--root", default=None, help="time another checkout of dtrs (default: this one)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of each (resolution, threads), one after the other; the target is judged on their "
+                         "median (this VM has spells 20-40 %% slower lasting tens of seconds: one run can land in one)")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "dem_bend.json"))
     args = ap.parse_args(argv)
-    rows = []
+    if args.repeat < 1:
+        raise SystemExit(f"--repeat {args.repeat}: allowed a positive integer")
+    rows, summary = [], []
     for res in args.resolutions.split(","):
         for threads in (int(t) for t in args.threads.split(",")):
-            r = bench_one(args.case, res, threads, args.root)
-            r["root"] = args.root or ""
-            rows.append(r)
-            tgt = "" if r["target_s"] is None else (f"  target {r['target_s']:.0f} s: "
-                                                   + ("met" if r["wall_s"] < r["target_s"] else "NOT met"))
-            print(f"{args.case} {res:8s} threads={threads} n={r['n_particles']} steps={r['steps']}  "
-                  f"wall {r['wall_s']:7.1f} s ({r['steps_per_s']:.0f} steps/s)  TRS {r['trs_mpa']:.2f} MPa{tgt}"
-                  f"  (load avg {r['loadavg_1min_before']:.2f} -> {r['loadavg_1min_after']:.2f})", flush=True)
+            walls = []
+            for rep in range(args.repeat):
+                r = bench_one(args.case, res, threads, args.root)
+                r.update(root=args.root or "", repeat=rep)
+                rows.append(r)
+                walls.append(r["wall_s"])
+                _print_run(args.case, res, threads, r)
+            summary.append(_summary(res, threads, walls, r["target_s"]))
     out = {"benchmark": "dem segment three-point bend, wall time after JIT",
            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
            "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
-           "note": "shared 2-core machine: see each row's load average", "rows": rows}
+           "note": "shared 2-core machine: see each row's load average; the target is judged on each summary "
+                   "row's median of the repeated runs", "summary": summary, "rows": rows}
     tmp = args.out + ".tmp"
     with open(tmp, "w") as fh:
         json.dump(out, fh, indent=1)
