@@ -16,7 +16,7 @@ Not a timed test: the machine is shared, so the 1-minute load average before and
 is recorded; a run with another busy process on the other core is not a 2-core measurement. Each
 (resolution, threads) runs ``--repeat`` times (3) and the target is judged on the median: this VM
 has spells 20-40 % slower that last tens of seconds, and a single run may land in one (on
-2026-12-15 two of 34 coarse two-thread runs did, at 21.5 and 23.5 s, among runs of 16.0-19.6 s).
+2026-12-15, 5 of 56 coarse two-thread runs did, at 20.5-24.3 s, the others taking 16.0-19.6 s).
 """
 
 from __future__ import annotations
