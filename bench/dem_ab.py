@@ -28,6 +28,8 @@ import sys
 import tempfile
 import time
 
+from cases import atomic_write_text
+
 BLOCK = {"coarse": 2000, "default": 500, "fine": 150}
 
 
@@ -108,10 +110,7 @@ def main(argv=None):
     out = {"benchmark": "dem step A/B, interleaved in one process", "base_root": os.path.abspath(args.base_root),
            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
            "machine": {"cpus": os.cpu_count(), "platform": platform.platform()}, "rows": rows}
-    tmpf = args.out + ".tmp"
-    with open(tmpf, "w") as fh:
-        json.dump(out, fh, indent=1)
-    os.replace(tmpf, args.out)
+    atomic_write_text(args.out, json.dumps(out, indent=1))
     shutil.rmtree(tmp, ignore_errors=True)
     print(f"wrote {args.out}")
 
@@ -149,10 +148,7 @@ def _bends(args, tmp):
     print(f"{args.bend} threads={args.threads}: this/base {out['median_ratio_this_over_base']:.3f} (median of "
           f"{args.rounds}), this {min(walls['this']):.2f}-{max(walls['this']):.2f} s, base "
           f"{min(walls['base']):.2f}-{max(walls['base']):.2f} s, records equal: {same}")
-    tmpf = args.out + ".tmp"
-    with open(tmpf, "w") as fh:
-        json.dump(out, fh, indent=1)
-    os.replace(tmpf, args.out)
+    atomic_write_text(args.out, json.dumps(out, indent=1))
     shutil.rmtree(tmp, ignore_errors=True)
     print(f"wrote {args.out}")
 

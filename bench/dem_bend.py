@@ -29,6 +29,8 @@ import subprocess
 import sys
 import time
 
+from cases import atomic_write_text
+
 _CHILD = r"""
 import json, os, sys, time
 t_import = time.perf_counter()
@@ -133,10 +135,7 @@ def main(argv=None):
            "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
            "note": "shared 2-core machine: see each row's load average; the target is judged on each summary "
                    "row's median of the repeated runs", "summary": summary, "rows": rows}
-    tmp = args.out + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(out, fh, indent=1)
-    os.replace(tmp, args.out)
+    atomic_write_text(args.out, json.dumps(out, indent=1))
     print(f"wrote {args.out}")
 
 

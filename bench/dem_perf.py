@@ -30,6 +30,8 @@ import sys
 import tempfile
 import time
 
+from cases import atomic_write_text
+
 _CHILD = r"""
 import os, sys, time, json
 import numpy as np
@@ -153,10 +155,7 @@ def main(argv=None):
            "resolution": args.resolution, "threads": args.threads, "steps": args.steps, **info,
            "rows": [{**r, "thread": names[r["tid"]]} for r in rows],
            "by_library": [{"thread": th, "library": lib, "share_pct": pct} for (th, lib), pct in libs.items()]}
-    tmpf = args.out + ".tmp"
-    with open(tmpf, "w") as fh:
-        json.dump(out, fh, indent=1)
-    os.replace(tmpf, args.out)
+    atomic_write_text(args.out, json.dumps(out, indent=1))
     print(f"wrote {args.out}")
 
 

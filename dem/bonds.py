@@ -102,9 +102,14 @@ def contact_force(kn, ks, mu, gap, fs_old, dus, bonded):
     return fn, fs, slipped
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt):
     """Unit normal n = (x_B - x_A)/d, distance d, shear and rotation increments over dt.
+
+    No zero test before the divisions (error_model "numpy"): two discs at zero distance give a
+    non-finite normal, and the engine's check after the chunk stops the run with DemInstabilityError
+    (tests/dem/test_integration.py), on every path that calls this (the one-thread bond pass, the
+    reference step, the contacts).
 
     dus = [(v_B - v_A) . t - (w_A r_A + w_B r_B)] dt,  dtheta = (w_B - w_A) dt."""
     dx = xb - xa

@@ -262,7 +262,7 @@ def wall_candidates(x, r, wtype, wgeo, margin):
 
 
 # ----------------------------------------------------------------- the fast path (dem.integrate.advance)
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")     # as dem.bonds.pair_kinematics
 def contact_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, ec, knks, mu, cfs0):
     """One unbonded contact's step on scalars only (:func:`contact_update`, operation for operation,
     with the family's table values E_c, k_n/k_s, mu): (F_x on B, F_y on B, torque on A, torque on B,

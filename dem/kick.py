@@ -107,36 +107,13 @@ def kick_range(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt, lo, hi):
 
 
 @njit(cache=True)
-def kick_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
-    """Half kick of the clumps ``clumps`` (indices): the members' forces and torques summed about the
-    clump centre, damped as one body. Returns the work done by damping (J per m)."""
-    damp = 0.0
-    for q in range(clumps.shape[0]):
-        c = clumps[q]
-        fx = 0.0
-        fy = 0.0
-        t = 0.0
-        for k in range(cptr[c], cptr[c + 1]):
-            p = cmem[k]
-            fx += f[p, 0]
-            fy += f[p, 1]
-            t += tq[p] + (x[p, 0] - cx[c, 0]) * f[p, 1] - (x[p, 1] - cx[c, 1]) * f[p, 0]
-        fdx = _damped(fx, cv[c, 0], alpha)
-        fdy = _damped(fy, cv[c, 1], alpha)
-        md = _damped(t, cw[c], alpha)
-        damp += (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
-        cv[c, 0] += half_dt * fdx * c_inv_m[c]
-        cv[c, 1] += half_dt * fdy * c_inv_m[c]
-        cw[c] += half_dt * md * c_inv_i[c]
-    return damp
-
-
-@njit(cache=True)
-def kick2_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
-    """:func:`kick_clumps_in` twice in a row (the second half kick of a step and the first of the
-    next, on the same forces), the members' sums taken once: a kick moves no particle, so the second
-    call's sums are the first's, and the clumps' velocities get the same operations in the same
-    order (the same bits). Returns the two calls' damping works."""
+def kick_clumps_n(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt, nkicks):
+    """``nkicks`` (1 or 2) half kicks in a row of the clumps ``clumps`` (indices): the members' forces
+    and torques summed about the clump centre once, each kick damped as one body. Two kicks in a
+    row are the second half kick of a step and the first of the next, on the same forces: a kick
+    moves no particle, so the second's sums are the first's, and the clumps' velocities get the same
+    operations in the same order as two calls (the same bits). Returns the damping work of the first
+    and of the second kick (J per m; 0 for the second when nkicks is 1)."""
     damp1 = 0.0
     damp2 = 0.0
     for q in range(clumps.shape[0]):
@@ -149,21 +126,31 @@ def kick2_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, 
             fx += f[p, 0]
             fy += f[p, 1]
             t += tq[p] + (x[p, 0] - cx[c, 0]) * f[p, 1] - (x[p, 1] - cx[c, 1]) * f[p, 0]
-        fdx = _damped(fx, cv[c, 0], alpha)
-        fdy = _damped(fy, cv[c, 1], alpha)
-        md = _damped(t, cw[c], alpha)
-        damp1 += (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
-        cv[c, 0] += half_dt * fdx * c_inv_m[c]
-        cv[c, 1] += half_dt * fdy * c_inv_m[c]
-        cw[c] += half_dt * md * c_inv_i[c]
-        fdx = _damped(fx, cv[c, 0], alpha)
-        fdy = _damped(fy, cv[c, 1], alpha)
-        md = _damped(t, cw[c], alpha)
-        damp2 += (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
-        cv[c, 0] += half_dt * fdx * c_inv_m[c]
-        cv[c, 1] += half_dt * fdy * c_inv_m[c]
-        cw[c] += half_dt * md * c_inv_i[c]
+        for kk in range(nkicks):
+            fdx = _damped(fx, cv[c, 0], alpha)
+            fdy = _damped(fy, cv[c, 1], alpha)
+            md = _damped(t, cw[c], alpha)
+            e = (abs(fdx - fx) * abs(cv[c, 0]) + abs(fdy - fy) * abs(cv[c, 1]) + abs(md - t) * abs(cw[c])) * half_dt
+            if kk == 0:
+                damp1 += e
+            else:
+                damp2 += e
+            cv[c, 0] += half_dt * fdx * c_inv_m[c]
+            cv[c, 1] += half_dt * fdy * c_inv_m[c]
+            cw[c] += half_dt * md * c_inv_i[c]
     return damp1, damp2
+
+
+@njit(cache=True)
+def kick_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
+    """Half kick of the clumps ``clumps`` (:func:`kick_clumps_n`, one kick); returns the work done by damping."""
+    return kick_clumps_n(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt, 1)[0]
+
+
+@njit(cache=True)
+def kick2_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
+    """Two half kicks in a row (:func:`kick_clumps_n`); returns the two damping works."""
+    return kick_clumps_n(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt, 2)
 
 
 @njit(cache=True)

@@ -28,7 +28,9 @@ rows (summed apart, in increasing contact order) added, then its walls in wall o
 the one-thread step, so the state is bit-identical to it (and to dem.integrate.advance_reference)
 on any number of threads; only the damping work, a diagnostic, is summed in another order.
 Measured (bench/dem_ab.py, docs/dem-speed.md): 0.91 x the time of the four-region step on the
-coarse segment, 0.87 at default, 0.84 on the fine matrix bar (two threads).
+coarse segment, 0.87 at default, 0.84 on the fine matrix bar (two threads); since 2026-12-15 (the
+force zeroing and the contacts' sums vectorised on flat views, the bond loops on flat views, the
+clumps' member sums once a step) 0.90 / 0.88 / 0.92 of that again.
 """
 
 from __future__ import annotations
