@@ -118,3 +118,21 @@ def test_calibrate_start_from_needs_a_level_of_the_file(tmp_path):
     other.write_text(json.dumps(P.starting_params()))
     with pytest.raises(ValueError, match=r"was not written by dem.calibrate.calibrate"):
         calibrate(other, resolutions=("default",), log=lambda *a: None)
+
+
+def test_run_cache_key_hashes_every_module_a_run_computes_with():
+    """dem.api's code hash covers every dem module that a run imports, except the ones listed as
+    unable to change its numbers: a new kernel module left out of the list would let the run cache
+    serve records of the old code (dem/kick.py and dem/owned.py were, until 2026-12-15)."""
+    import subprocess
+    import sys
+
+    from dem import api
+    code = ("import sys, dem.engine, dem.virtual.bend, dem.virtual.compression, dem.virtual.grit_shear;"
+            "print(' '.join(sorted(m.__file__ for n, m in sys.modules.items() if n.startswith('dem.') and"
+            " getattr(m, '__file__', None))))")
+    files = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    root = str(__import__("pathlib").Path(api.__file__).parent)
+    imported = {f[len(root) + 1:] for f in files if f.startswith(root) and not f.endswith("__init__.py")}
+    listed = set(api._COMMON_SOURCES) | set(api._TEST_SOURCES.values()) | set(api._NUMBERLESS_SOURCES)
+    assert imported - listed == set(), f"modules a run imports but the run cache's code hash leaves out: {imported - listed}"
