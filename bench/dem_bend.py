@@ -54,7 +54,8 @@ warm = time.perf_counter() - t_import
 load0 = os.getloadavg()[0]
 rec = api.run(layout, "bend", res, 0, progress=False, vtk=False, checkpoint=None)
 import dem as _dem
-print(json.dumps({"dem_file": _dem.__file__, "wall_s": rec.wall_s, "warmup_s": warm, "trs_mpa": rec.trs_mpa, "peak_force_n": rec.peak_force_n,
+print(json.dumps({"dem_file": _dem.__file__, "wall_s": rec.wall_s, "warmup_s": warm, "trs_mpa": rec.trs_mpa,
+                  "peak_force_n": rec.peak_force_n,
                   "stiffness_n_per_mm": rec.stiffness_n_per_mm, "steps": rec.extra["steps"],
                   "n_particles": rec.extra["model"].get("n_particles"), "threads": rec.extra["threads"],
                   "loadavg_1min_before": load0, "loadavg_1min_after": os.getloadavg()[0],

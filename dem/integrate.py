@@ -243,6 +243,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
     v1 = v.reshape(2 * n)
     x1 = x.reshape(2 * n)
     f1 = f.reshape(2 * n)
+    bk1 = bk.reshape(bk.size)    # the one-thread bond pass reads the per-bond constants flat
     inv_m2 = np.empty(2 * n)
     active2 = np.empty(2 * n, active.dtype)
     for p in range(n):
@@ -333,7 +334,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                 f[p, 0] = 0.0
                 f[p, 1] = 0.0
                 tq[p] = 0.0
-            bond_pass(x1, v1, w, r, bi, bj, bfam, bk.reshape(bk.size), pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step0 + s,
+            bond_pass(x1, v1, w, r, bi, bj, bfam, bk1, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step0 + s,
                       bft, brk_step, brk_mode, brk_xy, released, True, f1, tq, last)
             if has_contacts:
                 contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft)

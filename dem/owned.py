@@ -144,9 +144,10 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
                   bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
                   gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs):
     """The thread's bond entries e0:e1 (:func:`pair_lists`' flags), on flat views of x, v, f (2n) and
-    bk (3 nb) as dem.bonds._bond_pass: each bond's law (dem.bonds.bond_law), from the copies (buffer rb) for a crossing bond, its state, row and break record written when
-    the entry writes (and, for a crossing bond, its next copy; the row only if ``rows``, on a chunk's
-    last step, as dem.bonds._bond_pass), its force added into the own ends."""
+    bk (3 nb) as dem.bonds._bond_pass: each bond's law (dem.bonds.bond_law), from the copies (buffer
+    rb) for a crossing bond, its state, row and break record written when the entry writes (and,
+    for a crossing bond, its next copy; the row only if ``rows``, on a chunk's last step, as
+    dem.bonds._bond_pass), its force added into the own ends."""
     for e in range(e0, e1):
         b = bl_idx[e]
         fl = bl_flag[e]
@@ -159,7 +160,8 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
             (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
                 gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0], gv[rb, i, 1], gv[rb, j, 0],
                 gv[rb, j, 1], gw[rb, i], gw[rb, j],
-                r[i], r[j], dt, bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS], table[fm, C_MU],
+                r[i], r[j], dt, bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
+                table[fm, C_MU],
                 table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
                 table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b], g_pb_m[rb, b])
             xa = gx[rb, i, 0]
@@ -170,7 +172,8 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
             (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
                 x[2 * i], x[2 * i + 1], x[2 * j], x[2 * j + 1], v[2 * i], v[2 * i + 1], v[2 * j], v[2 * j + 1], w[i],
                 w[j],
-                r[i], r[j], dt, bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS], table[fm, C_MU],
+                r[i], r[j], dt, bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
+                table[fm, C_MU],
                 table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
                 table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, c_fs[b], pb_fs[b], pb_m[b])
             xa = x[2 * i]

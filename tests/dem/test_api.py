@@ -135,4 +135,5 @@ def test_run_cache_key_hashes_every_module_a_run_computes_with():
     root = str(__import__("pathlib").Path(api.__file__).parent)
     imported = {f[len(root) + 1:] for f in files if f.startswith(root) and not f.endswith("__init__.py")}
     listed = set(api._COMMON_SOURCES) | set(api._TEST_SOURCES.values()) | set(api._NUMBERLESS_SOURCES)
-    assert imported - listed == set(), f"modules a run imports but the run cache's code hash leaves out: {imported - listed}"
+    left_out = imported - listed
+    assert left_out == set(), f"modules a run imports that the cache's code hash leaves out: {left_out}"
