@@ -123,13 +123,13 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
                 rec.save(Path(out_dir) / "result.json")
             return rec
         if checkpoint == "auto":
-            checkpoint = Path(cache_dir) / f"{test}-{key}.checkpoint.pkl"
+            checkpoint = Path(cache_dir) / f"{test}-{key}.checkpoint.npz"
         rec = run(layout, test, resolution, seed, params, out_dir, progress, vtk, grain_model=grain_model,
                   protocol=protocol, checkpoint=checkpoint)
         rec.save(path)
         return rec
     if checkpoint == "auto":
-        checkpoint = None if out_dir is None else Path(out_dir) / f"checkpoint_{test}.pkl"
+        checkpoint = None if out_dir is None else Path(out_dir) / f"checkpoint_{test}.npz"
     ck = None
     if checkpoint is not None:
         from .checkpoint import Checkpoint

@@ -1,7 +1,5 @@
 """An interrupted run, rerun, goes on from its checkpoint and writes the record an uninterrupted run writes."""
 
-import pickle
-
 import numpy as np
 import pytest
 
@@ -57,11 +55,11 @@ def test_compression_killed_after_failure_began_resumes_to_the_same_record(tmp_p
     out = tmp_path / "run"
     with pytest.raises(Killed):
         run("matrix", test="compression", progress=False, vtk=True, protocol=proto, out_dir=out)
-    ck = out / "checkpoint_compression.pkl"
+    ck = out / "checkpoint_compression.npz"
     assert ck.is_file() and not (out / "result.json").exists()
-    saved = pickle.loads(ck.read_bytes())
-    assert saved["sim"]["step"] == (kill_at - 1) * proto.record_every
-    assert int(np.sum(saved["sim"]["brk_step"] >= 0)) > 0
+    saved_sim, _ = C.load_state(ck)
+    assert saved_sim["step"] == (kill_at - 1) * proto.record_every
+    assert int(np.sum(saved_sim["brk_step"] >= 0)) > 0
     restore()
 
     rec = run("matrix", test="compression", progress=False, vtk=True, protocol=proto, out_dir=out)
@@ -89,17 +87,18 @@ def test_bend_resumes_from_a_run_cache_checkpoint(tmp_path, monkeypatch, saved_t
     restore = _kill_after(monkeypatch, 20)
     with pytest.raises(Killed):
         run("matrix", test="bend", progress=False, protocol=proto, cache_dir=tmp_path)
-    (ck,) = tmp_path.glob("bend-*.checkpoint.pkl")
+    (ck,) = tmp_path.glob("bend-*.checkpoint.npz")
     restore()
     if saved_threads == "more":
-        doc = pickle.loads(ck.read_bytes())
-        doc["sim"]["threads"] = numba.config.NUMBA_NUM_THREADS + 1
-        ck.write_bytes(pickle.dumps(doc))
+        head = C.load_header(ck)
+        sim_state, driver = C.load_state(ck)
+        sim_state["threads"] = numba.config.NUMBA_NUM_THREADS + 1
+        C.save_state(ck, head["key"], sim_state, driver, head["wall_s"])
     rec = run("matrix", test="bend", progress=False, protocol=proto, cache_dir=tmp_path)
     _same_record(rec, ref)
     assert rec.extra["checkpoint"]["resumed_from_step"] == 19 * proto.record_every
     assert rec.extra["threads"] <= numba.config.NUMBA_NUM_THREADS
-    assert list(tmp_path.glob("*.checkpoint.pkl")) == []
+    assert list(tmp_path.glob("*.checkpoint.npz")) == []
     assert len(list(tmp_path.glob("bend-*.json"))) == 1
 
 
@@ -114,7 +113,7 @@ def test_a_checkpoint_of_another_run_is_ignored_with_a_warning(tmp_path, monkeyp
     with pytest.warns(UserWarning, match="belongs to another run"):
         rec = run("matrix", test="bend", progress=False, vtk=False, protocol=other, out_dir=tmp_path)
     assert rec.extra["checkpoint"]["resumed_from_step"] is None
-    (tmp_path / "checkpoint_bend.pkl").write_bytes(b"not a pickle")
+    (tmp_path / "checkpoint_bend.npz").write_bytes(b"not a zip")
     with pytest.warns(UserWarning, match="unreadable"):
         run("matrix", test="bend", progress=False, vtk=False, protocol=other, out_dir=tmp_path)
 
@@ -140,9 +139,76 @@ def test_grit_shear_killed_after_the_first_drop_resumes_to_the_same_record(tmp_p
     restore = _kill_after(monkeypatch, kill_at)
     with pytest.raises(Killed):
         run("grit-h230", test="grit_shear", progress=False, vtk=False, out_dir=tmp_path)
-    saved = pickle.loads((tmp_path / "checkpoint_grit_shear.pkl").read_bytes())
-    assert saved["driver"]["rule"].running > 0
+    _, driver = C.load_state(tmp_path / "checkpoint_grit_shear.npz")
+    assert driver["rule"].running > 0
     restore()
     rec = run("grit-h230", test="grit_shear", progress=False, vtk=False, out_dir=tmp_path)
     _same_record(rec, ref)
     assert rec.critical_force_n == ref.critical_force_n and rec.extra["critical_by"] == ref.extra["critical_by"]
+
+
+class _Payload:
+    """A pickle whose loading runs code: it writes a marker file (the issue's reproduction also exited 42)."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        import os
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_a_pickle_payload_in_the_out_folder_is_never_executed(tmp_path):
+    """A crafted pickle under every name a checkpoint ever had, dropped in the out folder: the run
+    warns that it ignores the old pickle, never loads it (the payload would write ``marker``), and
+    finishes. A checkpoint is an .npz of arrays and a JSON header, loaded with allow_pickle=False."""
+    import pickle
+    marker = tmp_path / "payload-ran"
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in ("checkpoint_bend.pkl", "checkpoint_bend.npz"):
+        (out / name).write_bytes(pickle.dumps(_Payload(marker)))
+    proto = BendProtocol(max_travel_mm=0.002)
+    with pytest.warns(UserWarning) as caught:
+        rec = run("matrix", test="bend", progress=False, vtk=False, protocol=proto, out_dir=out)
+    text = " ".join(str(w.message) for w in caught)
+    assert "checkpoint_bend.pkl: a pickle from an older dtrs; not opened" in text
+    assert "checkpoint_bend.npz: unreadable" in text
+    assert not marker.exists()
+    assert rec.extra["checkpoint"]["resumed_from_step"] is None
+
+
+def test_an_npz_with_a_pickled_object_array_is_refused_unread(tmp_path):
+    """The .npz route: an object array (np.save pickles it) under the right key is not loaded
+    (allow_pickle=False): the run warns and starts afresh, the payload never runs."""
+    import io
+    import json
+    marker = tmp_path / "payload-ran"
+    path = tmp_path / "checkpoint_bend.npz"
+    key = "this-run"
+    head = {"format": C.FORMAT, "key": key, "wall_s": 0.0, "sim": {"step": 0, "x": {"$a": "a0"}}, "driver": {}}
+    buf = io.BytesIO()
+    np.savez(buf, **{C.HEADER: np.frombuffer(json.dumps(head).encode(), np.uint8)},
+             a0=np.array([_Payload(marker)], dtype=object))
+    path.write_bytes(buf.getvalue())
+    ck = C.Checkpoint(path, key)
+    with pytest.warns(UserWarning, match="unreadable"):
+        assert ck.restore(object.__new__(Simulation)) is None
+    assert not marker.exists()
+
+
+def test_views_and_shared_arrays_survive_a_round_trip(tmp_path):
+    """The simulation's bforce / btorque are views of bft (the kernel writes bft): restored, they are views
+    of the restored bft still (a pickle made them copies), and one array held under two names stays one."""
+    bft = np.arange(12.0).reshape(3, 4)
+    ci = np.array([1, 2, 3])
+    state = {"bft": bft, "bforce": bft[:, 0:2], "btorque": bft[:, 2:4], "ci": ci, "_cl_of": ci, "step": 7,
+             "spectral": {"dt": np.float64(1.5), 3: (1, "a")}, "model": object()}
+    C.save_state(tmp_path / "c.npz", "k", state, {"rule": None, "t": 0.25})
+    sim, driver = C.load_state(tmp_path / "c.npz")
+    assert "model" not in sim and driver == {"rule": None, "t": 0.25}
+    sim["bft"][1, 0] = -1.0
+    sim["bft"][2, 3] = -2.0
+    assert sim["bforce"][1, 0] == -1.0 and sim["btorque"][2, 1] == -2.0
+    assert sim["_cl_of"] is sim["ci"]
+    assert sim["spectral"] == {"dt": 1.5, 3: (1, "a")} and type(sim["spectral"]["dt"]) is np.float64
