@@ -11,6 +11,8 @@ Layers, one concept per module:
 - :mod:`dem.engine`    the thin Python driver: state, chunked stepping, instability checks
 - :mod:`dem.virtual`   virtual tests: three-point bend, compression, single-grit shear
 - :mod:`dem.vtk`       ParaView output (imports pyvista lazily)
+- :mod:`dem.record`    one virtual test run, its input checks, the result record and the run cache
+- :mod:`dem.calibrate` the calibration that writes the parameter file
 - :mod:`dem.api`       ``run`` and ``calibrate``, the entry points the CLI calls
 
 SI units inside (m, N per m of out-of-plane thickness, Pa, kg, s); the 2D

@@ -102,7 +102,7 @@ _CACHE: dict = {"dir": None}
 def default_cache_dir() -> Path:
     """Where the calibration keeps each finished run (``$DTRS_CACHE/calibration/dem``), so that an
     interrupted calibration resumes: every run is written atomically, keyed by its inputs and the hash
-    of the DEM sources (dem.api.run_cache_key)."""
+    of the DEM sources (dem.record.run_cache_key)."""
     from .packing import cache_dir
     return cache_dir().parent / "calibration" / "dem"
 
@@ -170,7 +170,7 @@ def _bar(progress: bool) -> bool:
 
 
 def _run(layout, test, level_name, level, seed, progress, protocol=None):
-    from .api import run
+    from .record import run
     return run(layout, test=test, resolution=level_name, seed=seed, params=_doc({level_name: level}, {}),
                progress=progress, vtk=False, protocol=protocol, cache_dir=_CACHE["dir"])
 
@@ -551,8 +551,38 @@ def calibrate_diamond(level_name: str, level: dict, seed: int = 0, tol: float = 
     return hist
 
 
+def orientation_mean(case: str, params=None, resolution: str = "coarse", seed: int = 0, angles_deg=None,
+                     protocol=None, progress: bool = False, cache_dir=None) -> dict:
+    """Critical force of ``case`` (e.g. ``grit-h230``) at each orientation of
+    ``cases.catalogue.grit_orientation_set`` and their mean (the quantity the
+    calibration fits and verifies). A run with no critical force (no debonding
+    within ``max_travel_mm``) makes the mean None: it is never averaged away (and the
+    remaining orientations are not run).
+
+    Returns {"mean_n", "std_n" (population), "min_n", "max_n", "per_angle": [{angle_deg,
+    critical_force_n, critical_by, peak_force_n, n_boundary_bonds, n_boundary_broken}]}."""
+    from cases.catalogue import grit_orientation_set
+
+    from .record import run
+    rows = []
+    for lay in grit_orientation_set(case, angles_deg):
+        rec = run(lay, test="grit_shear", resolution=resolution, seed=seed, params=params, progress=progress,
+                  vtk=False, protocol=protocol, cache_dir=cache_dir)
+        rows.append({"angle_deg": lay.grains[0].angle_deg, "critical_force_n": rec.critical_force_n,
+                     "critical_by": rec.extra["critical_by"], "peak_force_n": rec.peak_force_n,
+                     "n_boundary_bonds": rec.extra["n_boundary_bonds"],
+                     "n_boundary_broken": rec.extra["n_boundary_broken"]})
+        if rec.critical_force_n is None:
+            break          # the mean is None anyway: spare the other orientations
+    vals = [r["critical_force_n"] for r in rows]
+    if any(v is None for v in vals):
+        return {"mean_n": None, "std_n": None, "min_n": None, "max_n": None, "per_angle": rows}
+    a = np.array(vals)
+    return {"mean_n": float(a.mean()), "std_n": float(a.std()), "min_n": float(a.min()), "max_n": float(a.max()),
+            "per_angle": rows}
+
+
 def _orientation_mean(case, level_name, level, seed):
-    from .virtual.grit_shear import orientation_mean
     return orientation_mean(case, params=_doc({level_name: level}, {}), resolution=level_name, seed=seed,
                             cache_dir=_CACHE["dir"])
 
@@ -713,11 +743,11 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
                 matrix_packings[lvl] = kept["matrix_packings"][lvl]
             if lvl in (kept.get("grit_seeds") or {}):
                 seeds_used[lvl] = kept["grit_seeds"][lvl]
-    from .api import _versions
+    from .record import versions
     provenance = {
         "written_by": "dem.calibrate.calibrate", "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "level_dates_utc": dates, "run_cache": None if run_cache is None else str(run_cache),
-        "seed": seed, "matrix_packings": matrix_packings, "structure": structure, "fit_ucs": fit_ucs, "versions": _versions(), "targets": TARGETS, "history": history,
+        "seed": seed, "matrix_packings": matrix_packings, "structure": structure, "fit_ucs": fit_ucs, "versions": versions(), "targets": TARGETS, "history": history,
         "uncalibrated": {f"{lvl}.diamond": "Table 4 starting values; grains are rigid clumps in the default grain "
                                            "model" for lvl in levels if "diamond" not in (history.get(lvl) or {})},
         "verification_targets": VERIFY, "grit_seeds": seeds_used,

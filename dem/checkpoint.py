@@ -7,7 +7,7 @@ state and the whole :class:`dem.engine.Simulation` to :meth:`Checkpoint.tick`,
 which pickles both to ``path`` atomically (a temporary file in the same
 folder, then ``os.replace``: a kill during the write leaves the previous
 checkpoint whole). A rerun of the same run finds the file, checks that it
-belongs to the same run (``key``: :func:`dem.api.run_cache_key`, which hashes
+belongs to the same run (``key``: :func:`dem.record.run_cache_key`, which hashes
 the layout, level parameters, seed, protocol and the DEM sources), restores
 the simulation's state in place and goes on from the saved record.
 

@@ -112,7 +112,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True) -> dict:
     dependence, reported in ``provenance.by_resolution``); the file's
     parameters are those of the first resolution.
     """
-    from .api import run
+    from .record import run
     from .bend import run_bend
     from .grit import DROP_FRACTION, run_grit_mean
     from .post import initial_stiffness

@@ -44,7 +44,7 @@ cases.generators.grit).
 
 The lab and the paper calibrate on one grain; a 2D hexagon's response
 depends on its orientation, so the calibration uses the mean over
-``cases.catalogue.grit_orientation_set`` (:func:`orientation_mean`).
+``cases.catalogue.grit_orientation_set`` (:func:`dem.calibrate.orientation_mean`).
 """
 
 from __future__ import annotations
@@ -189,34 +189,3 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
         "n_boundary_bonds": int(len(bnd)), "n_boundary_broken": int(np.sum(sim.brk_step[bnd] >= 0)),
         "protocol": p.__dict__.copy(),
     }
-
-
-def orientation_mean(case: str, params=None, resolution: str = "coarse", seed: int = 0, angles_deg=None,
-                     protocol: GritShearProtocol | None = None, progress: bool = False, cache_dir=None) -> dict:
-    """Critical force of ``case`` (e.g. ``grit-h230``) at each orientation of
-    ``cases.catalogue.grit_orientation_set`` and their mean (the quantity the
-    calibration fits and verifies). A run with no critical force (no debonding
-    within ``max_travel_mm``) makes the mean None: it is never averaged away (and the
-    remaining orientations are not run).
-
-    Returns {"mean_n", "std_n" (population), "min_n", "max_n", "per_angle": [{angle_deg,
-    critical_force_n, critical_by, peak_force_n, n_boundary_bonds, n_boundary_broken}]}."""
-    from cases.catalogue import grit_orientation_set
-
-    from ..api import run
-    rows = []
-    for lay in grit_orientation_set(case, angles_deg):
-        rec = run(lay, test="grit_shear", resolution=resolution, seed=seed, params=params, progress=progress,
-                  vtk=False, protocol=protocol, cache_dir=cache_dir)
-        rows.append({"angle_deg": lay.grains[0].angle_deg, "critical_force_n": rec.critical_force_n,
-                     "critical_by": rec.extra["critical_by"], "peak_force_n": rec.peak_force_n,
-                     "n_boundary_bonds": rec.extra["n_boundary_bonds"],
-                     "n_boundary_broken": rec.extra["n_boundary_broken"]})
-        if rec.critical_force_n is None:
-            break          # the mean is None anyway: spare the other orientations
-    vals = [r["critical_force_n"] for r in rows]
-    if any(v is None for v in vals):
-        return {"mean_n": None, "std_n": None, "min_n": None, "max_n": None, "per_angle": rows}
-    a = np.array(vals)
-    return {"mean_n": float(a.mean()), "std_n": float(a.std()), "min_n": float(a.min()), "max_n": float(a.max()),
-            "per_angle": rows}

@@ -78,7 +78,7 @@ def test_shipped_grit_numbers_are_reproduced_by_the_shipped_code():
     orientations), rerun with the shipped parameters and code. Deterministic runs: equal to round-off;
     the tolerance (3 %) allows only for kernel changes that reorder floating-point sums (a changed
     tool, rule or parameter moves these numbers by far more: the flat tool moved them 50 %)."""
-    from dem.virtual.grit_shear import orientation_mean
+    from dem.calibrate import orientation_mean
     doc, _ = P.load(None, level="coarse")
     rec = doc["provenance"]["history"]["coarse"]["result"]["grit_h230"]["per_seed"]["0"]
     now = orientation_mean("grit-h230", params=None, seed=0)
@@ -91,7 +91,7 @@ def test_shipped_grit_numbers_are_reproduced_by_the_shipped_code():
 def test_run_cache_returns_the_written_record_and_keys_on_the_inputs(start_params, tmp_path):
     """The calibration's run cache (a rerun resumes): a hit is the record as written; another seed or
     protocol is another key, so a cached record is never served for other inputs."""
-    from dem.api import run_cache_key
+    from dem.record import run_cache_key
     proto = CompressionProtocol(side_mm=3.0, max_strain=0.01)
     a = run("matrix", test="compression", params=start_params, progress=False, vtk=False, protocol=proto,
             cache_dir=tmp_path)
@@ -121,19 +121,19 @@ def test_calibrate_start_from_needs_a_level_of_the_file(tmp_path):
 
 
 def test_run_cache_key_hashes_every_module_a_run_computes_with():
-    """dem.api's code hash covers every dem module that a run imports, except the ones listed as
+    """dem.record's code hash covers every dem module that a run imports, except the ones listed as
     unable to change its numbers: a new kernel module left out of the list would let the run cache
     serve records of the old code (dem/kick.py and dem/owned.py were, until 2026-12-15)."""
     import subprocess
     import sys
 
-    from dem import api
+    from dem import record
     code = ("import sys, dem.engine, dem.virtual.bend, dem.virtual.compression, dem.virtual.grit_shear;"
             "print(' '.join(sorted(m.__file__ for n, m in sys.modules.items() if n.startswith('dem.') and"
             " getattr(m, '__file__', None))))")
     files = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    root = str(__import__("pathlib").Path(api.__file__).parent)
+    root = str(__import__("pathlib").Path(record.__file__).parent)
     imported = {f[len(root) + 1:] for f in files if f.startswith(root) and not f.endswith("__init__.py")}
-    listed = set(api._COMMON_SOURCES) | set(api._TEST_SOURCES.values()) | set(api._NUMBERLESS_SOURCES)
+    listed = set(record._COMMON_SOURCES) | set(record._TEST_SOURCES.values()) | set(record._NUMBERLESS_SOURCES)
     left_out = imported - listed
     assert left_out == set(), f"modules a run imports that the cache's code hash leaves out: {left_out}"

@@ -40,14 +40,13 @@ def test_a_deferred_run_takes_its_arguments_as_they_were_when_it_was_made():
 
 
 def test_serial_grit_mean_stops_at_the_first_packing_without_debonding(monkeypatch):
-    import dem.virtual.grit_shear as G
     seen = []
 
     def fake(case, params=None, resolution="coarse", seed=0, cache_dir=None, **kw):
         seen.append(seed)
         return {"mean_n": None if seed == 1 else 50.0, "per_angle": []}
 
-    monkeypatch.setattr(G, "orientation_mean", fake)
+    monkeypatch.setattr(C, "orientation_mean", fake)
     m = C.grit_mean("grit-h230", "coarse", C.start_level("pb_only"), seeds=(0, 1, 2, 3))
     assert m["mean_n"] is None and seen == [0, 1] and set(m["per_seed"]) == {"0", "1"}
 

@@ -129,7 +129,6 @@ def test_grit_mean_runs_the_levels_packings_and_reports_their_standard_error(mon
     40 + 5 k N give the standard error std / sqrt(n) over packings, not over runs."""
     import numpy as np
 
-    import dem.virtual.grit_shear as G
     seen = []
 
     def fake_orientation_mean(case, params=None, resolution="coarse", seed=0, cache_dir=None, **kw):
@@ -137,7 +136,7 @@ def test_grit_mean_runs_the_levels_packings_and_reports_their_standard_error(mon
         f = 40.0 + 5.0 * seed
         return {"mean_n": f, "per_angle": [{"critical_force_n": f + d} for d in (-1.0, 0.0, 1.0)]}
 
-    monkeypatch.setattr(G, "orientation_mean", fake_orientation_mean)
+    monkeypatch.setattr(C, "orientation_mean", fake_orientation_mean)
     m = C.grit_mean("grit-h230", "coarse", C.start_level("pb_only"))
     assert seen == list(range(C.GRIT_PACKINGS["coarse"])) and len(seen) == 12
     means = 40.0 + 5.0 * np.arange(12)

@@ -133,7 +133,7 @@ def test_grit_and_bend_protocols_reject_bad_values():
 def test_bend_refuses_a_simulation_built_with_another_inertia_scale():
     """The timestep is set when the simulation is built, so the protocol's inertia_scale must be the
     simulation's; a mismatch is an error before any step."""
-    from dem.api import _check_inputs
+    from dem.record import _check_inputs
     from dem.virtual.bend import run_bend
     from dem.virtual.common import make_simulation
     layout, level, _ = _check_inputs("matrix", "bend", "coarse", 0, None, "clump")
