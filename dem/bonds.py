@@ -15,6 +15,15 @@ Every bonded pair (A, B) carries two springs in parallel:
   breaks when sigma_max = F_n / A + |M| R / I >= sigma_c (tension) or
   tau_max = |F_s| / A >= tau_c (shear).
 
+A parallel bond with a fracture energy G_f > 0 (``pb_fracture_energy_j_m2``) softens instead of breaking
+(docs/dem-softening.md): its failure index phi = max(sigma_max / sigma_c, tau_max / tau_c), taken on the
+undamaged ("effective") forces, sets the history kappa = max phi; past kappa = 1 its forces are the effective
+ones times s = 1 - D = (mu_f - kappa) / (kappa (mu_f - 1)) (the normal force only in tension), which is linear
+softening in opening from sigma_c at delta_0 = sigma_c / k_n to zero at delta_f = 2 G_f / sigma_c, with
+mu_f = delta_f / delta_0 = 2 G_f k_n / sigma_c^2; it breaks at kappa = mu_f. The energy per crack area is then
+G_f at any disc size (the law is written in opening, the forces scale with the bond area). A bond with
+mu_f <= 1 (G_f = 0, or longer than 2 E_pb G_f / sigma_c^2: the law would snap back) breaks at its peak.
+
 The normal part uses the total separation gap = d - d0 with d0 the distance at
 bonding time (the packing state is stress free); the shear force and the
 moment are incremental, kept in the bond's rotating local frame, which in 2D
@@ -31,8 +40,20 @@ import math
 import numpy as np
 from numba import njit, prange
 
-# columns of the family table (dem.params.TABLE_COLUMNS)
-C_EC, C_KNKS, C_MU, C_PBE, C_PBKNKS, C_LAM, C_PBSIG, C_PBTAU, C_CBSIG, C_CBTAU = range(10)
+from .params import TABLE_COLUMNS
+
+# columns of the family table, by name (dem.params.TABLE_COLUMNS)
+C_EC = TABLE_COLUMNS.index("contact_modulus_pa")
+C_KNKS = TABLE_COLUMNS.index("contact_kn_ks")
+C_MU = TABLE_COLUMNS.index("friction")
+C_PBE = TABLE_COLUMNS.index("pb_modulus_pa")
+C_PBKNKS = TABLE_COLUMNS.index("pb_kn_ks")
+C_LAM = TABLE_COLUMNS.index("pb_radius_multiplier")
+C_PBSIG = TABLE_COLUMNS.index("pb_tensile_pa")
+C_PBTAU = TABLE_COLUMNS.index("pb_shear_pa")
+C_CBSIG = TABLE_COLUMNS.index("cb_tensile_pa")
+C_CBTAU = TABLE_COLUMNS.index("cb_shear_pa")
+C_PBGF = TABLE_COLUMNS.index("pb_fracture_energy_j_m2")
 
 # break modes
 MODE_NONE, MODE_PB_TENSION, MODE_PB_SHEAR, MODE_CB_TENSION, MODE_CB_SHEAR = 0, 1, 2, 3, 4
@@ -121,73 +142,194 @@ def pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt):
     return d, nx, ny, vt * dt, (wb - wa) * dt
 
 
+# ----------------------------------------------------------------- the bond law, once
+@njit(cache=True)
+def pb_ductility(gf, knb, sigma_c):
+    """mu_f = delta_f / delta_0 = 2 G_f k_n / sigma_c^2 of a parallel bond (dimensionless): its opening at
+    rupture delta_f = 2 G_f / sigma_c over its opening at the peak delta_0 = sigma_c / k_n (k_n = E_pb / (r_A +
+    r_B), N/m^3; G_f J/m^2; sigma_c Pa). mu_f <= 1: no softening branch (brittle; docs/dem-softening.md)."""
+    return 2.0 * gf * knb / (sigma_c * sigma_c)
+
+
+@njit(cache=True)
+def pb_secant(kap, muf):
+    """s = 1 - D, the fraction of the effective forces a softening bond carries at history kappa (max of
+    its failure index): 1 up to kappa = 1, then (mu_f - kappa) / (kappa (mu_f - 1)), which makes the
+    normal stress sigma_c (mu_f - kappa) / (mu_f - 1) in pure tension: linear in opening, zero at mu_f."""
+    if kap <= 1.0:
+        return 1.0
+    return (muf - kap) / (kap * (muf - 1.0))
+
+
+@njit(cache=True, inline="always", error_model="numpy")     # no zero tests, as bond_pass (below)
+def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
+             knks, mu, cbsig, cbtau, lam, pbknks, pbsig, pbtau, pbgf, pb, bonded, cfs0, pbfs0, pbm0, kap0):
+    """One bond's step on scalars: the only definition of the bond law (module docstring), which every
+    pass inlines (the reference :func:`bond_update`, the one-thread :func:`_bond_pass`, the threads'
+    entries of dem.owned). Scalars in and out, so a serial loop that inlines it pays no reference counting;
+    fewer than 31 of them, or CPython passes them as a tuple (a call with *args), which numba cannot inline.
+
+    d, nx, ny, dus, dth: the pair's kinematics (:func:`pair_kinematics`); ra, rb the radii (m);
+    d0, kn, knb: the bond's distance at bonding (m), its contact's normal stiffness (N/m) and its parallel
+    bond's per area (N/m^3) (:func:`bond_constants`); knks ... pbgf: the family's table values (contact
+    kn/ks, friction, contact-bond strengths Pa, lambda, parallel-bond kn/ks, strengths Pa, fracture energy
+    J/m^2). pb, bonded: whether the parallel bond and the contact bond are intact before the step; cfs0:
+    the contact's shear force (N/m), pbfs0, pbm0: the parallel bond's effective (undamaged) shear force and
+    moment, kap0: its damage history (max failure index so far), all before the step.
+
+    Returns (F_x on B, F_y on B, torque on A, torque on B, contact shear force, parallel bond intact,
+    contact bond intact, parallel bond effective shear force, effective moment, damage history, break
+    mode of the last part that broke (MODE_NONE if none), energy released by the contact bond breaking,
+    by the parallel bond softening or breaking (J/m), whether the bond stopped carrying tension this step,
+    n_x, n_y)."""
+    gap = d - d0
+    had_tension = pb or bonded
+    mode = 0
+    rel_cb = 0.0
+    rel_pb = 0.0
+    # x / 1.0 == x exactly: skip the division when the ratio is 1 (it is in every parameter
+    # file so far), bit-identical either way
+    ks = kn if knks == 1.0 else kn / knks
+    fnc, fsc, slipped = contact_force(kn, ks, mu, gap, cfs0, dus, bonded)
+    if bonded:
+        a_cb = 2.0 * min(ra, rb)
+        if fnc >= cbsig * a_cb or abs(fsc) >= cbtau * a_cb:
+            mode = MODE_CB_TENSION if fnc >= cbsig * a_cb else MODE_CB_SHEAR
+            e_before = 0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks
+            bonded = False
+            fnc, fsc, slipped = contact_force(kn, ks, mu, gap, cfs0, dus, False)
+            rel_cb = e_before - (0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks)
+    fnp = 0.0
+    fsp = 0.0
+    mp = 0.0
+    pbfs = pbfs0
+    pbm = pbm0
+    kap = kap0
+    if pb:
+        # PC2004 Eqs. 3-7: area, inertia, radius (the expressions of parallel_bond_geometry); the effective
+        # forces: normal total, shear and moment incremental
+        rad = lam * min(ra, rb)
+        area = 2.0 * rad
+        inertia = 2.0 / 3.0 * rad**3
+        kna = knb * area
+        ksa = (knb if pbknks == 1.0 else knb / pbknks) * area
+        kni = knb * inertia
+        fnp = kna * gap
+        fsp = pbfs0 - ksa * dus
+        mp = pbm0 - kni * dth
+        sig = fnp / area + abs(mp) * rad / inertia
+        tau = abs(fsp) / area
+        muf = pb_ductility(pbgf, knb, pbsig) if pbgf > 0.0 else 0.0
+        if muf <= 1.0:
+            # brittle (PC2004): breaks at its strength, releasing all its spring energy
+            if sig >= pbsig or tau >= pbtau:
+                mode = MODE_PB_TENSION if sig >= pbsig else MODE_PB_SHEAR
+                rel_pb = 0.5 * fnp * fnp / kna + 0.5 * fsp * fsp / ksa + 0.5 * mp * mp / kni
+                pb = False
+                fnp = 0.0
+                fsp = 0.0
+                mp = 0.0
+            pbfs = fsp
+            pbm = mp
+        else:
+            # softening (docs/dem-softening.md): damage history kappa = max failure index
+            phi_n = sig / pbsig
+            phi_s = tau / pbtau
+            phi = max(phi_n, phi_s)
+            if phi > kap:
+                kap = phi
+            s_old = pb_secant(kap0, muf)
+            # the effective energy damage acts on: shear, moment, and the normal spring in tension only (a
+            # closed crack carries compression whole)
+            e_c = 0.5 * fnp * fnp / kna if fnp < 0.0 else 0.0
+            y = 0.5 * fsp * fsp / ksa + 0.5 * mp * mp / kni + (0.5 * fnp * fnp / kna if fnp > 0.0 else 0.0)
+            if kap >= muf:
+                mode = MODE_PB_TENSION if phi_n >= phi_s else MODE_PB_SHEAR
+                rel_pb = s_old * y + e_c
+                pb = False
+                fnp = 0.0
+                fsp = 0.0
+                mp = 0.0
+                pbfs = 0.0
+                pbm = 0.0
+            else:
+                pbfs = fsp
+                pbm = mp
+                if kap > 1.0:
+                    sec = pb_secant(kap, muf)
+                    rel_pb = (s_old - sec) * y
+                    fsp = sec * fsp
+                    mp = sec * mp
+                    if fnp > 0.0:
+                        fnp = sec * fnp
+    fn = fnc + fnp
+    fs = fsc + fsp
+    # force on B: -F_n n + F_s t, t = (-n_y, n_x)
+    return (-fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra - mp, -fs * rb + mp, fsc, pb, bonded, pbfs, pbm, kap,
+            mode, rel_cb, rel_pb, had_tension and not pb and not bonded, nx, ny)
+
+
 # ----------------------------------------------------------------- kernel over all bonds
-@njit(cache=True, inline="always")
-def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+@njit(cache=True)
+def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
                 brk_step, brk_mode, brk_xy, released):
-    """Update bond b's state (break what fails); return (F_x, F_y on j, torque on i, torque on j)."""
+    """Update bond b's state by :func:`bond_law` (break what fails); return (F_x, F_y on j, torque on i,
+    torque on j). The stiffnesses by the one-bond entry points (the expressions of :func:`bond_constants`)."""
     i = bi[b]
     j = bj[b]
     ra = r[i]
     rb = r[j]
-    d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
-                                          v[j, 0], v[j, 1], w[i], w[j], ra, rb, dt)
-    gap = d - bd0[b]
     f = bfam[b]
-    had_tension = pb_ok[b] == 1 or cb_ok[b] == 1
-    last_mode = 0
-    # contact (+ contact bond)
     kn, ks = contact_stiffness(ra, rb, table[f, C_EC], table[f, C_KNKS])
-    bonded = cb_ok[b] == 1
-    fnc, fsc, slipped = contact_force(kn, ks, table[f, C_MU], gap, c_fs[b], dus, bonded)
-    if bonded:
-        a_cb = 2.0 * min(ra, rb)
-        if fnc >= table[f, C_CBSIG] * a_cb or abs(fsc) >= table[f, C_CBTAU] * a_cb:
-            last_mode = MODE_CB_TENSION if fnc >= table[f, C_CBSIG] * a_cb else MODE_CB_SHEAR
-            e_before = 0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks
-            cb_ok[b] = 0
-            fnc, fsc, slipped = contact_force(kn, ks, table[f, C_MU], gap, c_fs[b], dus, False)
-            released[b] += e_before - (0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks)
-    c_fs[b] = fsc
-    # parallel bond
-    fnp = 0.0
-    fsp = 0.0
-    mp = 0.0
-    if pb_ok[b] == 1:
-        area, inertia, rad, knb, ksb = parallel_bond_geometry(ra, rb, table[f, C_LAM], table[f, C_PBE],
-                                                              table[f, C_PBKNKS])
-        fnp, fsp, mp = parallel_bond_force(knb, ksb, area, inertia, gap, pb_fs[b], pb_m[b], dus, dth)
-        sig, tau = parallel_bond_stress(fnp, fsp, mp, area, inertia, rad)
-        if sig >= table[f, C_PBSIG] or tau >= table[f, C_PBTAU]:
-            last_mode = MODE_PB_TENSION if sig >= table[f, C_PBSIG] else MODE_PB_SHEAR
-            released[b] += (0.5 * fnp * fnp / (knb * area) + 0.5 * fsp * fsp / (ksb * area)
-                            + 0.5 * mp * mp / (knb * inertia))
-            pb_ok[b] = 0
-            fnp = 0.0
-            fsp = 0.0
-            mp = 0.0
-        pb_fs[b] = fsp
-        pb_m[b] = mp
-    if had_tension and pb_ok[b] == 0 and cb_ok[b] == 0:
+    area, inertia, rad, knb, ksb = parallel_bond_geometry(ra, rb, table[f, C_LAM], table[f, C_PBE],
+                                                          table[f, C_PBKNKS])
+    pb0 = pb_ok[b] == 1
+    cb0 = cb_ok[b] == 1
+    d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1],
+                                          w[i], w[j], ra, rb, dt)
+    (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+        d, nx, ny, dus, dth, ra, rb, bd0[b], kn, knb, table[f, C_KNKS], table[f, C_MU], table[f, C_CBSIG], table[f, C_CBTAU], table[f, C_LAM],
+        table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU], table[f, C_PBGF], pb0, cb0, c_fs[b], pb_fs[b],
+        pb_m[b], pb_kap[b])
+    store_bond(b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
+               x[i, 0] + nx * ra, x[i, 1] + ny * ra, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, brk_step, brk_mode,
+               brk_xy, released)
+    return fx, fy, ta, tb
+
+
+@njit(cache=True, inline="always")
+def store_bond(b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step, bx, by,
+               pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, brk_step, brk_mode, brk_xy, released):
+    """Write bond b's new state from :func:`bond_law`'s results (pb0, cb0: its parts intact before; bx, by:
+    the break point, on A's surface towards B), in the order every pass adds its released energy."""
+    c_fs[b] = cfs_n
+    if pb0:
+        pb_fs[b] = pbfs
+        pb_m[b] = pbm
+        pb_kap[b] = kap
+    if cb0 and not cb_n:
+        cb_ok[b] = 0
+        released[b] += rel_cb
+    if rel_pb != 0.0:
+        released[b] += rel_pb
+    if pb0 and not pb_n:
+        pb_ok[b] = 0
+    if broke:
         brk_step[b] = step
-        brk_mode[b] = last_mode
-        brk_xy[b, 0] = x[i, 0] + nx * ra
-        brk_xy[b, 1] = x[i, 1] + ny * ra
-    fn = fnc + fnp
-    fs = fsc + fsp
-    # force on j: -F_n n + F_s t, t = (-n_y, n_x)
-    return -fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra - mp, -fs * rb + mp
+        brk_mode[b] = mode
+        brk_xy[b, 0] = bx
+        brk_xy[b, 1] = by
 
 
 @njit(cache=True, parallel=True)
-def bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+def bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
                 bforce, btorque, brk_step, brk_mode, brk_xy, released):
     """All bonds in parallel; bforce[b] is the force on bj[b] (minus it on bi[b]),
     btorque[b] the torques on bi[b], bj[b]. ``released[b]`` accumulates the spring
-    energy lost when a bond part breaks (J per m). Particles then :func:`gather`."""
+    energy lost when a bond part softens or breaks (J per m). Particles then :func:`gather`."""
     for b in prange(bi.shape[0]):
-        fx, fy, ti, tj = bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt,
-                                     step, brk_step, brk_mode, brk_xy, released)
+        fx, fy, ti, tj = bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
+                                     dt, step, brk_step, brk_mode, brk_xy, released)
         bforce[b, 0] = fx
         bforce[b, 1] = fy
         btorque[b, 0] = ti
@@ -195,8 +337,9 @@ def bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, 
 
 
 @njit(cache=True)
-def bond_strain_energy(x, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table):
-    """Elastic energy stored in all bonds (J per m of thickness)."""
+def bond_strain_energy(x, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table):
+    """Elastic energy stored in all bonds (J per m of thickness); a softened parallel bond holds the
+    fraction s = 1 - D (:func:`pb_secant`) of its effective energy, its normal spring in compression whole."""
     e = 0.0
     for b in range(bi.shape[0]):
         i = bi[b]
@@ -211,7 +354,12 @@ def bond_strain_energy(x, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs,
         if pb_ok[b] == 1:
             area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[f, C_LAM], table[f, C_PBE],
                                                                   table[f, C_PBKNKS])
-            e += 0.5 * knb * area * gap * gap + 0.5 * pb_fs[b] ** 2 / (ksb * area) + 0.5 * pb_m[b] ** 2 / (knb * inertia)
+            e_n = 0.5 * knb * area * gap * gap
+            e_sm = 0.5 * pb_fs[b] ** 2 / (ksb * area) + 0.5 * pb_m[b] ** 2 / (knb * inertia)
+            sec = 1.0
+            if table[f, C_PBGF] > 0.0 and pb_kap[b] > 1.0:
+                sec = pb_secant(pb_kap[b], pb_ductility(table[f, C_PBGF], knb, table[f, C_PBSIG]))
+            e += (e_n * sec if gap > 0.0 else e_n) + sec * e_sm
     return e
 
 
@@ -264,9 +412,9 @@ def gather(n, ptr, pair, side, pforce, ptorque, f, tq, add):
 # bit-identical, tests/dem/test_kernels_equivalence.py), with what does not change during a run
 # computed once per bond (d0 and the two stiffnesses that need a division by r_A + r_B; the shear
 # ones are one more division each, cheaper than streaming them from memory), narrower index
-# types. The one-thread pass (:func:`_bond_pass`) writes the law out in its loop; the threads'
-# step (dem.owned) hands its long runs of inner bonds to that pass and computes the rest (the
-# crossing bonds among them) with the same law on scalars (:func:`bond_law`).
+# types. Every pass steps a bond by the one law on scalars (:func:`bond_law`): the one-thread pass
+# (:func:`_bond_pass`), and the threads' step (dem.owned), which hands its long runs of inner bonds to
+# that pass and computes the rest (the crossing bonds among them) itself.
 K_D0, K_KN, K_KNB = range(3)
 
 
@@ -305,95 +453,25 @@ def bond_constants(r, bi, bj, bfam, bd0, table):
     return out
 
 
-@njit(cache=True, inline="always", error_model="numpy")     # no zero tests, as bond_pass (below)
-def bond_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, d0, kn, knb,
-             knks, mu, cbsig, cbtau, lam, pbknks, pbsig, pbtau, pb, bonded, cfs0, pbfs0, pbm0):
-    """One bond's step on scalars only (what :func:`bond_update` does, operation for operation, with
-    the per-bond constants d0, k_n, k_n of the parallel bond of :func:`bond_constants` and the
-    family's table values): the bond law of the threads' step for the entries it does not hand to
-    :func:`_bond_pass` (dem.owned). Scalars in and out, so a serial loop that inlines it pays no
-    reference counting.
-
-    pb, bonded: whether the parallel bond and the contact bond are intact before the step; cfs0,
-    pbfs0, pbm0: the contact's shear force and the parallel bond's shear force and moment before.
-    Returns (F_x on B, F_y on B, torque on A, torque on B, contact shear force, parallel bond intact,
-    contact bond intact, parallel bond shear force, moment, break mode of the last part that broke
-    (MODE_NONE if none), energy released by the contact bond breaking, by the parallel bond breaking,
-    whether the bond stopped carrying tension this step, n_x, n_y)."""
-    d, nx, ny, dus, dth = pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt)
-    gap = d - d0
-    had_tension = pb or bonded
-    mode = 0
-    rel_cb = 0.0
-    rel_pb = 0.0
-    # x / 1.0 == x exactly: skip the division when the ratio is 1 (it is in every parameter
-    # file so far), bit-identical either way
-    ks = kn if knks == 1.0 else kn / knks
-    fnc, fsc, slipped = contact_force(kn, ks, mu, gap, cfs0, dus, bonded)
-    if bonded:
-        a_cb = 2.0 * min(ra, rb)
-        if fnc >= cbsig * a_cb or abs(fsc) >= cbtau * a_cb:
-            mode = MODE_CB_TENSION if fnc >= cbsig * a_cb else MODE_CB_SHEAR
-            e_before = 0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks
-            bonded = False
-            fnc, fsc, slipped = contact_force(kn, ks, mu, gap, cfs0, dus, False)
-            rel_cb = e_before - (0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks)
-    fnp = 0.0
-    fsp = 0.0
-    mp = 0.0
-    pbfs = pbfs0
-    pbm = pbm0
-    if pb:
-        # only area, inertia, radius are used here (the same expressions as the reference)
-        rad = lam * min(ra, rb)
-        area = 2.0 * rad
-        inertia = 2.0 / 3.0 * rad**3
-        kna = knb * area
-        ksa = (knb if pbknks == 1.0 else knb / pbknks) * area
-        kni = knb * inertia
-        fnp = kna * gap
-        fsp = pbfs0 - ksa * dus
-        mp = pbm0 - kni * dth
-        sig = fnp / area + abs(mp) * rad / inertia
-        tau = abs(fsp) / area
-        if sig >= pbsig or tau >= pbtau:
-            mode = MODE_PB_TENSION if sig >= pbsig else MODE_PB_SHEAR
-            rel_pb = 0.5 * fnp * fnp / kna + 0.5 * fsp * fsp / ksa + 0.5 * mp * mp / kni
-            pb = False
-            fnp = 0.0
-            fsp = 0.0
-            mp = 0.0
-        pbfs = fsp
-        pbm = mp
-    fn = fnc + fnp
-    fs = fsc + fsp
-    # force on B: -F_n n + F_s t, t = (-n_y, n_x)
-    return (-fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra - mp, -fs * rb + mp, fsc, pb, bonded, pbfs, pbm,
-            mode, rel_cb, rel_pb, had_tension and not pb and not bonded, nx, ny)
 
 
-def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
                bft, brk_step, brk_mode, brk_xy, released, scatter, pf, ptq, rows=True):
-    """All bonds: :func:`bond_update` with the per-bond constants ``bk`` (:func:`bond_constants`),
-    on flat views of the positions, velocities and forces (x, v, pf of length 2n: x[2p], x[2p + 1])
-    and of ``bk`` (3 nb: bk[3b + K_D0]):
-    a 2D index multiplies by the run-time row length, a flat one shifts;
+    """All bonds by :func:`bond_law` with the per-bond constants ``bk`` (:func:`bond_constants`), on flat
+    views of the positions, velocities and forces (x, v, pf of length 2n: x[2p], x[2p + 1]) and of ``bk``
+    (3 nb: bk[3b + K_D0]): a 2D index multiplies by the run-time row length, a flat one shifts;
     bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]), written only if ``rows`` (the
     steps call it with rows on the last step of a chunk only: nothing reads the rows within a
     chunk, and the 32-byte store per bond and step is a tenth of the pass's memory traffic).
 
     ``scatter`` (the pass runs serial; in parallel it would race) also adds each bond's row into
     the particles' forces pf and torques ptq (zeroed by the caller) as it goes, in increasing
-    bond order: the same sums, in the same order, as :func:`gather_all` over the bond CSR
+    bond order: the same sums, in the same order, as :func:`gather` over the bond CSR
     (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass.
 
-    The body is written out in the loop, not called: a serial numba loop that calls a function
-    with twenty array arguments pays their reference counting on every call (measured 13 ms
-    instead of 1.1 ms a step for 40k bonds), ``inline="always"`` notwithstanding; and with the
-    law on scalars (:func:`bond_law`, which the threads' step inlines) this loop ran 4.6 % slower
-    (coarse segment, one thread, 175 against 168 us a step, interleaved in one process,
-    2026-12-14 night), so the one-thread step keeps its own copy of the same operations
-    (tests/dem/test_kernels_equivalence.py holds both to the reference, bit for bit)."""
+    The state is written back here, not by :func:`store_bond`: a serial numba loop that calls a
+    function with many array arguments pays their reference counting on every call (docs/dem-speed.md);
+    the writes are those of :func:`store_bond`, in its order (tests/dem/test_kernels_equivalence.py)."""
     for b in prange(bi.shape[0]):
         i = bi[b]
         j = bj[b]
@@ -401,71 +479,33 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
         rb = r[j]
         i2 = 2 * i
         j2 = 2 * j
-        d, nx, ny, dus, dth = pair_kinematics(x[i2], x[i2 + 1], x[j2], x[j2 + 1], v[i2], v[i2 + 1],
-                                              v[j2], v[j2 + 1], w[i], w[j], ra, rb, dt)
         b3 = 3 * b
-        gap = d - bk[b3 + K_D0]
         f = bfam[b]
-        pb = pb_ok[b] == 1
-        bonded = cb_ok[b] == 1
-        had_tension = pb or bonded
-        last_mode = 0
-        kn = bk[b3 + K_KN]
-        # x / 1.0 == x exactly: skip the division when the ratio is 1 (it is in every parameter
-        # file so far), bit-identical either way
-        ratio = table[f, C_KNKS]
-        ks = kn if ratio == 1.0 else kn / ratio
-        fnc, fsc, slipped = contact_force(kn, ks, table[f, C_MU], gap, c_fs[b], dus, bonded)
-        if bonded:
-            a_cb = 2.0 * min(ra, rb)
-            if fnc >= table[f, C_CBSIG] * a_cb or abs(fsc) >= table[f, C_CBTAU] * a_cb:
-                last_mode = MODE_CB_TENSION if fnc >= table[f, C_CBSIG] * a_cb else MODE_CB_SHEAR
-                e_before = 0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks
-                cb_ok[b] = 0
-                bonded = False
-                fnc, fsc, slipped = contact_force(kn, ks, table[f, C_MU], gap, c_fs[b], dus, False)
-                released[b] += e_before - (0.5 * fnc * fnc / kn + 0.5 * fsc * fsc / ks)
-        c_fs[b] = fsc
-        fnp = 0.0
-        fsp = 0.0
-        mp = 0.0
-        if pb:
-            # only area, inertia, radius are used here (the same expressions as the reference)
-            rad = table[f, C_LAM] * min(ra, rb)
-            area = 2.0 * rad
-            inertia = 2.0 / 3.0 * rad**3
-            knb = bk[b3 + K_KNB]
-            kna = knb * area
-            ratio = table[f, C_PBKNKS]
-            ksa = (knb if ratio == 1.0 else knb / ratio) * area
-            kni = knb * inertia
-            fnp = kna * gap
-            fsp = pb_fs[b] - ksa * dus
-            mp = pb_m[b] - kni * dth
-            sig = fnp / area + abs(mp) * rad / inertia
-            tau = abs(fsp) / area
-            if sig >= table[f, C_PBSIG] or tau >= table[f, C_PBTAU]:
-                last_mode = MODE_PB_TENSION if sig >= table[f, C_PBSIG] else MODE_PB_SHEAR
-                released[b] += 0.5 * fnp * fnp / kna + 0.5 * fsp * fsp / ksa + 0.5 * mp * mp / kni
-                pb_ok[b] = 0
-                pb = False
-                fnp = 0.0
-                fsp = 0.0
-                mp = 0.0
-            pb_fs[b] = fsp
-            pb_m[b] = mp
-        if had_tension and not pb and not bonded:
+        pb0 = pb_ok[b] == 1
+        cb0 = cb_ok[b] == 1
+        d, nx, ny, dus, dth = pair_kinematics(x[i2], x[i2 + 1], x[j2], x[j2 + 1], v[i2], v[i2 + 1], v[j2], v[j2 + 1],
+                                              w[i], w[j], ra, rb, dt)
+        (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+            d, nx, ny, dus, dth, ra, rb, bk[b3 + K_D0], bk[b3 + K_KN], bk[b3 + K_KNB], table[f, C_KNKS], table[f, C_MU], table[f, C_CBSIG],
+            table[f, C_CBTAU], table[f, C_LAM], table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU],
+            table[f, C_PBGF], pb0, cb0, c_fs[b], pb_fs[b], pb_m[b], pb_kap[b])
+        c_fs[b] = cfs_n
+        if pb0:
+            pb_fs[b] = pbfs
+            pb_m[b] = pbm
+            pb_kap[b] = kap
+        if cb0 and not cb_n:
+            cb_ok[b] = 0
+            released[b] += rel_cb
+        if rel_pb != 0.0:
+            released[b] += rel_pb
+        if pb0 and not pb_n:
+            pb_ok[b] = 0
+        if broke:
             brk_step[b] = step
-            brk_mode[b] = last_mode
+            brk_mode[b] = mode
             brk_xy[b, 0] = x[i2] + nx * ra
             brk_xy[b, 1] = x[i2 + 1] + ny * ra
-        fn = fnc + fnp
-        fs = fsc + fsp
-        # force on j: -F_n n + F_s t, t = (-n_y, n_x)
-        fx = -fn * nx - fs * ny
-        fy = -fn * ny + fs * nx
-        ta = -fs * ra - mp
-        tb = -fs * rb + mp
         if rows:
             bft[b, 0] = fx
             bft[b, 1] = fy
@@ -481,8 +521,7 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
 
 
 #: serial only: the threads' step calls it per thread (dem.owned), so no parallel twin
-#: error_model="numpy": no zero test before each of the pass's six divisions (numba's default puts one
+#: error_model="numpy": no zero test before each of the pass's divisions (numba's default puts one
 #: there to raise ZeroDivisionError). Two bonded discs at zero distance give non-finite forces, and the
 #: engine's check after the chunk stops the run with DemInstabilityError (tests/dem/test_integration.py).
-#: A/B 0.972-0.980 (coarse one and two threads, default two; 2026-12-15, states equal)
 bond_pass = njit(cache=True, error_model="numpy")(_bond_pass)

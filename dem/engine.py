@@ -24,7 +24,7 @@ import os
 import numba
 import numpy as np
 
-from .bonds import bond_constants, bond_strain_energy, particle_csr
+from .bonds import C_CBSIG, C_EC, C_PBGF, C_PBSIG, K_KNB, bond_constants, bond_strain_energy, particle_csr, pb_ductility
 from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pairs, wall_candidates_nb,
                        wall_strain_energy)
 from .errors import DemInstabilityError
@@ -104,10 +104,12 @@ class Simulation:
         nb = len(model.bi)
         self.bi, self.bj, self.bfam, self.bd0 = model.bi, model.bj, model.bfam, model.bd0
         self.pb_ok = np.ones(nb, np.uint8)
-        cb_strength = self.table[self.bfam, 8]
+        cb_strength = self.table[self.bfam, C_CBSIG]
         self.cb_ok = (cb_strength > 0).astype(np.uint8)
         self.pb_fs = np.zeros(nb)
         self.pb_m = np.zeros(nb)
+        # damage history of a softening parallel bond: the largest failure index it has reached (dem.bonds.bond_law)
+        self.pb_kap = np.zeros(nb)
         self.c_fs = np.zeros(nb)
         # one output row per bond (F_x, F_y on bj, torque on bi, torque on bj): the step writes and
         # the gather reads one 32-byte row, not two arrays; bforce / btorque are views of it
@@ -122,6 +124,13 @@ class Simulation:
         self._bi32 = self.bi.astype(np.uint32)
         self._bj32 = self.bj.astype(np.uint32)
         self._bfam8 = self.bfam.astype(np.uint8)
+        # the softening bonds whose law would snap back (mu_f <= 1: longer than 2 E_pb G_f / sigma_c^2), which
+        # therefore break at their peak (dem.bonds.bond_law); reported by the virtual tests
+        gf = self.table[self.bfam, C_PBGF]
+        soft = gf > 0.0
+        self.n_softening_bonds = int(soft.sum())
+        muf = pb_ductility.py_func(gf, self.bk[:, K_KNB], self.table[self.bfam, C_PBSIG])
+        self.n_snapback_bonds = int((soft & (muf <= 1.0)).sum())
         self.brk_step = -np.ones(nb, np.int64)
         self.brk_mode = np.zeros(nb, np.int64)
         self.brk_xy = np.zeros((nb, 2))
@@ -173,7 +182,7 @@ class Simulation:
         else:
             self.spectral = spectral_timestep(self.x, self.r, self.m, self.mom_i, self.body, self.cx, self.c_m,
                                               self.c_i, self.bi, self.bj, self.bfam, self.table, self.ci, self.cj,
-                                              self.pfam, wall_kn=2.0 * self.table[0, 0])
+                                              self.pfam, wall_kn=2.0 * self.table[0, C_EC])
             self.dt_crit = float(self.spectral["dt_limit_s"])
             rule = "velocity-Verlet's 2 / omega_max of the bonded packing, walls and contacts"
         if dt is None:
@@ -204,9 +213,9 @@ class Simulation:
 
     def _add_wall(self, name, wtype, geo, velocity, kn):
         if kn is None:
-            kn = 2.0 * self.table[0, 0]        # rigid wall on a disc: twice a disc-disc contact, N/m
-        elif self.timestep_rule == "spectral" and kn > 2.0 * self.table[0, 0]:
-            raise ValueError(f"wall {name!r}: kn = {kn:.4g} N/m is stiffer than the 2 E_c = {2.0 * self.table[0, 0]:.4g} "
+            kn = 2.0 * self.table[0, C_EC]        # rigid wall on a disc: twice a disc-disc contact, N/m
+        elif self.timestep_rule == "spectral" and kn > 2.0 * self.table[0, C_EC]:
+            raise ValueError(f"wall {name!r}: kn = {kn:.4g} N/m is stiffer than the 2 E_c = {2.0 * self.table[0, C_EC]:.4g} "
                              f"N/m the spectral timestep assumed; allowed kn <= that (or timestep='pfc')")
         self.wall_names.append(name)
         self.wtype = np.append(self.wtype, wtype).astype(np.int64)
@@ -341,7 +350,7 @@ class Simulation:
             got = advance(k, self.dt, self.alpha, self.step, 0.5 * self.skin, self.threads,
                           self.x, self.v, self.th, self.w, self.r, self.inv_m, self.inv_i, self.active, self.pfam,
                           self._bi32, self._bj32, self._bfam8, self.bk, self.pb_ok, self.cb_ok, self.pb_fs,
-                          self.pb_m, self.c_fs, self.table, self.bft, self.brk_step, self.brk_mode,
+                          self.pb_m, self.pb_kap, self.c_fs, self.table, self.bft, self.brk_step, self.brk_mode,
                           self.brk_xy, self.released, self.ci, self.cj, self.cfs,
                           self.wtype, self.wgeo, self.wvel, self.wkn, self.wptr, self.widx, self.wforce,
                           self.cx, self.cv, self.cth, self.cw, self.c_inv_m, self.c_inv_i, self.cptr_c, self.cmem,
@@ -416,7 +425,7 @@ class Simulation:
 
     def strain_energy(self) -> float:
         e = bond_strain_energy(self.x, self.r, self.bi, self.bj, self.bfam, self.bd0, self.pb_ok, self.cb_ok,
-                               self.pb_fs, self.pb_m, self.c_fs, self.table)
+                               self.pb_fs, self.pb_m, self.pb_kap, self.c_fs, self.table)
         e += contact_strain_energy(self.x, self.r, self.pfam, self.ci, self.cj, self.cfs, self.table)
         e += wall_strain_energy(self.x, self.r, self.wtype, self.wgeo, self.wkn, self.wptr, self.widx)
         return float(e)

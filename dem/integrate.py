@@ -41,14 +41,14 @@ from .owned import copy_particles, owned_step_par, take_copies, wall_reactions
 
 
 @njit(cache=True)
-def compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+def compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
                    bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
                    ci, cj, cfs, cforce, ctorque, cptr, cpair, cside,
                    wtype, wgeo, wkn, wptr, widx, wforce, f, tq):
     """All forces and torques on all particles at the current state: one parallel loop over
     pairs writes per-pair forces, then each particle gathers its own (no write races)."""
     n = x.shape[0]
-    bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step,
+    bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
                 bforce, btorque, brk_step, brk_mode, brk_xy, released)
     gather(n, bptr, bpair, bside, bforce, btorque, f, tq, False)     # assigns: no zeroing pass
     if ci.shape[0] > 0:
@@ -87,7 +87,7 @@ def drift(x, th, v, w, active, dt):
 @njit(cache=True)
 def advance_reference(nsteps, dt, alpha, step0, half_skin,
             x, v, th, w, r, inv_m, inv_i, active, pfam,
-            bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+            bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
             bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
             ci, cj, cfs, cforce, ctorque, cptr, cpair, cside,
             wtype, wgeo, wvel, wkn, wptr, widx, wforce,
@@ -115,7 +115,7 @@ def advance_reference(nsteps, dt, alpha, step0, half_skin,
             wgeo[wl, 1] += dt * wvel[wl, 1]
             wold[wl, 0] = wforce[wl, 0]
             wold[wl, 1] = wforce[wl, 1]
-        compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt,
+        compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt,
                        step0 + s, bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
                        ci, cj, cfs, cforce, ctorque, cptr, cpair, cside, wtype, wgeo, wkn, wptr, widx, wforce,
                        f, tq)
@@ -203,7 +203,7 @@ def add_contact_rows(ci, cj, cft, fc, tc, f, tq):
 @njit(cache=True)
 def advance(nsteps, dt, alpha, step0, half_skin, nthr,
             x, v, th, w, r, inv_m, inv_i, active, pfam,
-            bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+            bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
             bft, brk_step, brk_mode, brk_xy, released,
             ci, cj, cfs,
             wtype, wgeo, wvel, wkn, wptr, widx, wforce,
@@ -264,6 +264,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
     g_cb_ok = np.empty((2, nb_g), cb_ok.dtype)
     g_pb_fs = np.empty((2, nb_g))
     g_pb_m = np.empty((2, nb_g))
+    g_pb_kap = np.empty((2, nb_g))
     g_c_fs = np.empty((2, nb_g))
     g_cfs = np.empty((2, nc_g))
     wrow = np.zeros((widx.shape[0], 3))
@@ -278,8 +279,8 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
         acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
         drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
     if par:
-        take_copies(0, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, c_fs, cfs,
-                    gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs)
+        take_copies(0, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, cfs,
+                    gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs)
     for s in range(nsteps):
         for wl in range(nw):
             wgeo[wl, 0] += dt * wvel[wl, 0]
@@ -299,12 +300,12 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
             rb = s & 1
             owned_step_par(nthr, last, tp, dt, alpha, half_dt, step0 + s,
                            x, v, w, r, inv_m, inv_i, active, pfam,
-                           bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+                           bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
                            bft, brk_step, brk_mode, brk_xy, released,
                            bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
                            wtype, wgeo, wkn, wptr, widx, wrow,
                            f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
+                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
                            cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx,
                            sg_ptr, sg_lo, sg_hi, sg_run)
             wall_reactions(wtype, wptr, wrow, wforce)
@@ -334,7 +335,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                 f[p, 0] = 0.0
                 f[p, 1] = 0.0
                 tq[p] = 0.0
-            bond_pass(x1, v1, w, r, bi, bj, bfam, bk1, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, dt, step0 + s,
+            bond_pass(x1, v1, w, r, bi, bj, bfam, bk1, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step0 + s,
                       bft, brk_step, brk_mode, brk_xy, released, True, f1, tq, last)
             if has_contacts:
                 contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft)

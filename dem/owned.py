@@ -38,8 +38,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN, K_KNB,
-                    bond_law, bond_pass, twin)
+from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBGF, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN,
+                    K_KNB, bond_law, bond_pass, pair_kinematics, twin)
 from .contacts import contact_law, pair_family, wall_overlap
 from .kick import (add_clear_flat, drift_clumps_in, kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
                    place_clump_members_in, sum4, zero_flat)
@@ -140,9 +140,9 @@ def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
 
 
 @njit(cache=True, error_model="numpy")     # as dem.bonds.bond_pass: a zero distance ends in the engine's check
-def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
                   bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
-                  gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs):
+                  gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs):
     """The thread's bond entries e0:e1 (:func:`pair_lists`' flags), on flat views of x, v, f (2n) and
     bk (3 nb) as dem.bonds._bond_pass: each bond's law (dem.bonds.bond_law), from the copies (buffer
     rb) for a crossing bond, its state, row and break record written when the entry writes (and,
@@ -157,44 +157,47 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
         if fl & CROSSING:
             pb = g_pb_ok[rb, b] == 1
             bonded = g_cb_ok[rb, b] == 1
-            (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0], gv[rb, i, 1], gv[rb, j, 0],
-                gv[rb, j, 1], gw[rb, i], gw[rb, j],
-                r[i], r[j], dt, bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
-                table[fm, C_MU],
-                table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b], g_pb_m[rb, b])
+            d, nx, ny, dus, dth = pair_kinematics(gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0],
+                                                  gv[rb, i, 1], gv[rb, j, 0], gv[rb, j, 1], gw[rb, i], gw[rb, j],
+                                                  r[i], r[j], dt)
+            (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+                d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
+                table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
+                table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b],
+                g_pb_m[rb, b], g_pb_kap[rb, b])
             xa = gx[rb, i, 0]
             ya = gx[rb, i, 1]
         else:
             pb = pb_ok[b] == 1
             bonded = cb_ok[b] == 1
-            (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                x[2 * i], x[2 * i + 1], x[2 * j], x[2 * j + 1], v[2 * i], v[2 * i + 1], v[2 * j], v[2 * j + 1], w[i],
-                w[j],
-                r[i], r[j], dt, bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
-                table[fm, C_MU],
-                table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                table[fm, C_PBSIG], table[fm, C_PBTAU], pb, bonded, c_fs[b], pb_fs[b], pb_m[b])
+            d, nx, ny, dus, dth = pair_kinematics(x[2 * i], x[2 * i + 1], x[2 * j], x[2 * j + 1], v[2 * i],
+                                                  v[2 * i + 1], v[2 * j], v[2 * j + 1], w[i], w[j], r[i], r[j], dt)
+            (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+                d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
+                table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
+                table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], pb, bonded, c_fs[b], pb_fs[b], pb_m[b],
+                pb_kap[b])
             xa = x[2 * i]
             ya = x[2 * i + 1]
         if fl & WRITE:
+            # dem.bonds.store_bond's writes, in its order (written out: see dem.bonds._bond_pass)
             c_fs[b] = cfs_n
             if pb:
                 pb_fs[b] = pbfs
                 pb_m[b] = pbm
-            if mode != 0:
-                if bonded and not cb_n:
-                    cb_ok[b] = 0
-                    released[b] += rel_cb
-                if pb and not pb_n:
-                    pb_ok[b] = 0
-                    released[b] += rel_pb
-                if broke:
-                    brk_step[b] = step
-                    brk_mode[b] = mode
-                    brk_xy[b, 0] = xa + nx * r[i]
-                    brk_xy[b, 1] = ya + ny * r[i]
+                pb_kap[b] = kap
+            if bonded and not cb_n:
+                cb_ok[b] = 0
+                released[b] += rel_cb
+            if rel_pb != 0.0:
+                released[b] += rel_pb
+            if pb and not pb_n:
+                pb_ok[b] = 0
+            if broke:
+                brk_step[b] = step
+                brk_mode[b] = mode
+                brk_xy[b, 0] = xa + nx * r[i]
+                brk_xy[b, 1] = ya + ny * r[i]
             if rows:
                 bft[b, 0] = fx
                 bft[b, 1] = fy
@@ -207,6 +210,7 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
                 g_cb_ok[wb, b] = cb_ok[b]
                 g_pb_fs[wb, b] = pb_fs[b]
                 g_pb_m[wb, b] = pb_m[b]
+                g_pb_kap[wb, b] = pb_kap[b]
                 g_c_fs[wb, b] = c_fs[b]
         if fl & ADD_I:
             f[2 * i] -= fx
@@ -220,12 +224,12 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
 
 def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 x, v, w, r, inv_m, inv_i, active, pfam,
-                bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, table,
+                bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
                 bft, brk_step, brk_mode, brk_xy, released,
                 bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
                 wtype, wgeo, wkn, wptr, widx, wrow,
                 f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
+                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
                 cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx, sg_ptr, sg_lo, sg_hi, sg_run):
     """One step's forces and kick, thread t on its particles [tp[t], tp[t+1]) (module docstring).
 
@@ -251,14 +255,15 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                 b0 = np.int64(bl_idx[sg_lo[sg]])
                 b1 = np.int64(bl_idx[sg_hi[sg] - 1]) + 1
                 bond_pass(x1, v1, w, r, bi[b0:b1], bj[b0:b1], bfam[b0:b1], bk.reshape(bk.size)[3 * b0:3 * b1],
-                          pb_ok[b0:b1], cb_ok[b0:b1], pb_fs[b0:b1], pb_m[b0:b1], c_fs[b0:b1], table, dt, step,
+                          pb_ok[b0:b1], cb_ok[b0:b1], pb_fs[b0:b1], pb_m[b0:b1], pb_kap[b0:b1], c_fs[b0:b1], table,
+                          dt, step,
                           bft[b0:b1], brk_step[b0:b1], brk_mode[b0:b1], brk_xy[b0:b1], released[b0:b1], True, f1, tq,
                           last)
                 continue
             _bond_entries(sg_lo[sg], sg_hi[sg], rb, last, step, dt, x1, v1, w, r, bi, bj, bfam, bk.reshape(bk.size),
-                          pb_ok, cb_ok, pb_fs, pb_m, c_fs, table, bft, brk_step, brk_mode, brk_xy, released, bl_idx,
+                          pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, bft, brk_step, brk_mode, brk_xy, released, bl_idx,
                           bl_flag, f1, tq,
-                          gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs)
+                          gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs)
         # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)
         for e in range(cl_ptr[t], cl_ptr[t + 1]):
             k = cl_idx[e]
@@ -344,8 +349,8 @@ def copy_particles(parts, buf, x, v, w, gx, gv, gw):
 
 
 @njit(cache=True)
-def take_copies(buf, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, c_fs, cfs,
-                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_c_fs, g_cfs):
+def take_copies(buf, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, cfs,
+                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs):
     """Buffer ``buf`` of the copies the crossing pairs are read from (:func:`_owned_step`): their ends'
     positions, velocities and spins, the bonds' and the contacts' states (full-size arrays, these
     entries only). Taken once at the start of a chunk; within it each step's region writes the next
@@ -358,6 +363,7 @@ def take_copies(buf, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, 
         g_cb_ok[buf, b] = cb_ok[b]
         g_pb_fs[buf, b] = pb_fs[b]
         g_pb_m[buf, b] = pb_m[b]
+        g_pb_kap[buf, b] = pb_kap[b]
         g_c_fs[buf, b] = c_fs[b]
     for q in range(ccross.shape[0]):
         k = ccross[q]

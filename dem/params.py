@@ -25,6 +25,8 @@ Fields of every family (SI):
 ``pb_shear_pa``             parallel-bond shear strength tau_c  [Pa]
 ``cb_tensile_pa``           contact-bond normal strength, as a stress over 2 r_min t  [Pa] (0: no contact bond)
 ``cb_shear_pa``             contact-bond shear strength, as a stress over 2 r_min t  [Pa]
+``pb_fracture_energy_j_m2`` G_f, energy per crack area the parallel bond dissipates as it softens
+                            [J/m^2] (optional, default 0: brittle, PC2004's law; dem.bonds, docs/dem-softening.md)
 ==========================  =============================================================
 
 ``density_kg_m3`` is required for ``matrix`` and ``diamond`` (particle families).
@@ -51,8 +53,11 @@ FAMILY_INDEX = {name: k for k, name in enumerate(FAMILIES)}
 BOND_FIELDS = (
     "contact_modulus_pa", "contact_kn_ks", "friction",
     "pb_modulus_pa", "pb_kn_ks", "pb_radius_multiplier", "pb_tensile_pa", "pb_shear_pa",
-    "cb_tensile_pa", "cb_shear_pa",
+    "cb_tensile_pa", "cb_shear_pa", "pb_fracture_energy_j_m2",
 )
+#: fields a family block may leave out, with the value it then takes (0 J/m^2: the brittle parallel bond, so
+#: the files written before the softening law read as they did)
+OPTIONAL_FIELDS = {"pb_fracture_energy_j_m2": 0.0}
 PARTICLE_FAMILIES = ("matrix", "diamond")
 DEFAULT_PATH = Path(__file__).with_name("params") / "default.json"
 
@@ -76,7 +81,7 @@ TABLE4_START = {
                      pb_tensile_pa=3e8, pb_shear_pa=3e8, cb_tensile_pa=6e7, cb_shear_pa=6e7),
 }
 
-_NONNEGATIVE = {"cb_tensile_pa", "cb_shear_pa", "friction"}
+_NONNEGATIVE = {"cb_tensile_pa", "cb_shear_pa", "friction", "pb_fracture_energy_j_m2"}
 
 
 def starting_params(levels=LEVELS) -> dict:
@@ -94,6 +99,7 @@ def validate_family(level: str, family: str, block) -> dict:
     if not isinstance(block, dict):
         raise ValueError(f"{where} = {block!r}: must be an object with fields {list(BOND_FIELDS)}")
     required = BOND_FIELDS + (("density_kg_m3",) if family in PARTICLE_FAMILIES else ())
+    block = {**{k: v for k, v in OPTIONAL_FIELDS.items() if k not in block}, **block}
     for name in required:
         if name not in block:
             raise ValueError(f"{where}.{name}: missing; required fields: {list(required)}")
@@ -169,7 +175,8 @@ def params_hash(level_block: dict) -> str:
 
 def family_table(level_block: dict) -> np.ndarray:
     """(3, len(TABLE_COLUMNS)) float64 table the kernels index by family id."""
-    return np.array([[level_block[f][c] for c in TABLE_COLUMNS] for f in FAMILIES], dtype=np.float64)
+    return np.array([[level_block[f].get(c, OPTIONAL_FIELDS.get(c)) if c in OPTIONAL_FIELDS else level_block[f][c]
+                      for c in TABLE_COLUMNS] for f in FAMILIES], dtype=np.float64)
 
 
 UNBREAKABLE_PA = 1e30

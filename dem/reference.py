@@ -40,7 +40,7 @@ def run_steps_reference(sim, nsteps: int, chunk: int = 200) -> None:
         sim.x_ref = sim.x.copy()
         got = advance_reference(k, sim.dt, sim.alpha, sim.step, 0.5 * sim.skin,
                                 sim.x, sim.v, sim.th, sim.w, sim.r, sim.inv_m, sim.inv_i, sim.active, sim.pfam,
-                                sim.bi, sim.bj, sim.bfam, sim.bd0, sim.pb_ok, sim.cb_ok, sim.pb_fs, sim.pb_m,
+                                sim.bi, sim.bj, sim.bfam, sim.bd0, sim.pb_ok, sim.cb_ok, sim.pb_fs, sim.pb_m, sim.pb_kap,
                                 sim.c_fs, sim.table, bforce, btorque, sim.brk_step, sim.brk_mode, sim.brk_xy,
                                 sim.released, bptr, bpair, bside, sim.ci, sim.cj, sim.cfs, cforce, ctorque, cptr, cpair,
                                 cside, sim.wtype, sim.wgeo, sim.wvel, sim.wkn, sim.wptr, sim.widx, sim.wforce,

@@ -62,6 +62,7 @@ def _one_bond(row, gap=0.0):
     arrays = dict(v=np.zeros((2, 2)), w=np.zeros(2), r=np.array([R, R]), bi=np.array([0]), bj=np.array([1]),
                   bfam=np.array([0]), bd0=np.array([2 * R]), pb_ok=np.array([1], np.uint8),
                   cb_ok=np.array([1 if row[8] > 0 else 0], np.uint8), pb_fs=np.zeros(1), pb_m=np.zeros(1),
+                  pb_kap=np.zeros(1),
                   c_fs=np.zeros(1), bforce=np.zeros((1, 2)), btorque=np.zeros((1, 2)),
                   brk_step=-np.ones(1, np.int64), brk_mode=np.zeros(1, np.int64), brk_xy=np.zeros((1, 2)),
                   released=np.zeros(1))
@@ -70,12 +71,12 @@ def _one_bond(row, gap=0.0):
 
 def _call(x, table, a, dt, step):
     bond_forces(x, a["v"], a["w"], a["r"], a["bi"], a["bj"], a["bfam"], a["bd0"], a["pb_ok"], a["cb_ok"], a["pb_fs"],
-                a["pb_m"], a["c_fs"], table, dt, step, a["bforce"], a["btorque"], a["brk_step"], a["brk_mode"],
+                a["pb_m"], a["pb_kap"], a["c_fs"], table, dt, step, a["bforce"], a["btorque"], a["brk_step"], a["brk_mode"],
                 a["brk_xy"], a["released"])
 
 
-# E_c, kn/ks, mu, E_pb, pb kn/ks, lambda, sigma_pb, tau_pb, sigma_cb, tau_cb
-ROW = np.array([1e10, 1.0, 0.5, 2e10, 1.0, 1.0, 3e8, 5e8, 0.0, 0.0])
+# E_c, kn/ks, mu, E_pb, pb kn/ks, lambda, sigma_pb, tau_pb, sigma_cb, tau_cb, G_f (0: brittle)
+ROW = np.array([1e10, 1.0, 0.5, 2e10, 1.0, 1.0, 3e8, 5e8, 0.0, 0.0, 0.0])
 
 
 def test_single_parallel_bond_breaks_at_closed_form_tensile_load():

@@ -15,7 +15,7 @@ from dem import params as P
 from dem.reference import run_steps_reference
 from dem.virtual.common import make_simulation
 
-STATE = ("x", "v", "th", "w", "f", "tq", "pb_fs", "pb_m", "c_fs", "pb_ok", "cb_ok", "brk_step", "brk_mode", "brk_xy",
+STATE = ("x", "v", "th", "w", "f", "tq", "pb_fs", "pb_m", "pb_kap", "c_fs", "pb_ok", "cb_ok", "brk_step", "brk_mode", "brk_xy",
          "released", "cfs", "ci", "cj", "wforce", "wgeo", "cx", "cv", "cth", "cw", "bft")
 
 
@@ -23,8 +23,12 @@ def _violent(seed=3, params="starting"):
     """A coarse 50 % segment (clumps), pins driven fast and random velocities: bonds break,
     contacts form, the Verlet list is rebuilt early. ``params``: "starting" (strong contact
     bonds: each bond's contact is a bonded spring) or "shipped" (no contact bonds, as every
-    calibrated file: each bond's contact is compression-only with Coulomb slip)."""
+    calibrated file: each bond's contact is compression-only with Coulomb slip) or "softening" (the
+    shipped file with a fracture energy on the matrix bonds: they soften before they break)."""
     doc = P.starting_params() if params == "starting" else P.load()[0]
+    if params == "softening":
+        # mu_f = 2 G_f k_n / sigma_c^2 about 4 for a coarse bond: a long softening branch (dem.bonds.bond_law)
+        doc["levels"]["coarse"]["matrix"]["pb_fracture_energy_j_m2"] = 1e5
     sim = make_simulation(get_layout("verify-30-40-c50"), doc["levels"]["coarse"], "coarse", 0)
     spec = get_layout("verify-30-40-c50").specimen
     pins = spec.pin_centres_mm()
@@ -46,7 +50,7 @@ def _run_reference(sim, nsteps, chunk=100):
     run_steps_reference(sim, nsteps, chunk)
 
 
-@pytest.mark.parametrize("params", ["starting", "shipped"])
+@pytest.mark.parametrize("params", ["starting", "shipped", "softening"])
 @pytest.mark.parametrize("threads", [1, 2, 3])
 def test_fast_step_bit_identical_to_reference(threads, params):
     """threads = 3: three owned particle ranges (dem.owned), run on the numba threads there are."""
@@ -66,6 +70,9 @@ def test_fast_step_bit_identical_to_reference(threads, params):
     fast.run_steps(nsteps, chunk=100)
     assert ref.step == fast.step
     assert len(ref.broken()) > 0 and len(ref.ci) > 0 and len(ref.cx) > 0     # the test saw all the physics
+    if params == "softening":
+        # ... and bonds on their softening branch (damaged, not broken)
+        assert np.any((ref.pb_kap > 1.0) & (ref.pb_ok == 1))
     if threads > 1:
         # ... and the owned step's crossing bonds and contacts (read from the copies on two threads)
         part = fast._thread_lists()
