@@ -290,6 +290,18 @@ def solve_scale(measure, s0: float, target: float, tol: float, max_iter: int, lo
     return best["s"], best["value"], hist
 
 
+def matrix_fracture_energy_j_m2(targets: dict = TARGETS) -> float:
+    """The matrix bonds' fracture energy G_f (J/m^2), from the lab's matrix bend alone (docs/dem-softening.md):
+    G_f = TRS^2 S / (18 E) = TRS eps_TRS S / 18, the elastic energy the lab's bar holds at its peak per unit of
+    its cross-section b h (W = F^2 / (2 k), F = 2 TRS b h^2 / (3 S), k = 48 E I / S^3, I = b h^3 / 12), with
+    eps_TRS = TRS / E = 8.1 % the lab's strain at rupture and S = 25 mm its span. The lab's bar breaks at its
+    peak, unstably, so a crack through it cannot have consumed more: an upper bound on G_f (126 kJ/m^2), the
+    most the data allow the matrix to redistribute. It is a material constant: the same at every level."""
+    spec = get_layout("matrix").specimen
+    trs = targets["trs_mpa"] * 1e6
+    return trs * trs * spec.span_mm * 1e-3 / (18.0 * targets["e_gpa"] * 1e9)
+
+
 def start_level(structure: str) -> dict:
     """Table 4 starting values, in one of the bond structures.
 
@@ -309,7 +321,8 @@ def start_level(structure: str) -> dict:
 
 def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter: int = 5, progress: bool = True,
                     log=print, structure: str = "pb_only", start: dict | None = None,
-                    start_label: str = "Table 4", fit_ucs: bool = False, packings: int = 1) -> tuple[dict, dict]:
+                    start_label: str = "Table 4", fit_ucs: bool = False, packings: int = 1,
+                    softening: bool = True) -> tuple[dict, dict]:
     """Calibrate one level; returns (family blocks, history).
 
     packings: the matrix bar's E and TRS (steps 1 and 2) are fitted on their mean over this many packings
@@ -324,9 +337,18 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     _check_packings(packings)
     seeds = tuple(range(seed, seed + packings))
     level = copy.deepcopy(start) if start is not None else start_level(structure)
+    # the matrix bonds soften with the lab-derived fracture energy (softening=False: brittle, G_f = 0); the
+    # boundary and diamond bonds stay brittle (their own laws)
+    level["matrix"]["pb_fracture_energy_j_m2"] = matrix_fracture_energy_j_m2() if softening else 0.0
+    for fam in ("boundary", "diamond"):
+        level[fam]["pb_fracture_energy_j_m2"] = 0.0
     b_over_m = (level["boundary"]["pb_tensile_pa"] / level["matrix"]["pb_tensile_pa"]) if start is not None else 1.0
     from .engine import DEFAULT_TIMESTEP
     hist: dict = {"targets": TARGETS, "structure": structure, "start": start_label, "fit_ucs": fit_ucs,
+                  "matrix_fracture_energy_j_m2": level["matrix"]["pb_fracture_energy_j_m2"],
+                  "matrix_fracture_energy_rule": ("TRS^2 S / (18 E) of the lab's matrix bend "
+                                                  "(dem.calibrate.matrix_fracture_energy_j_m2)") if softening
+                  else "0: brittle",
                   "timestep_rule": DEFAULT_TIMESTEP, "start_values": copy.deepcopy(level), "steps": [],
                   "matrix_seeds": list(seeds)}
     # 1. moduli (matrix; the boundary takes the matrix moduli), to the lab's bending modulus read on
@@ -626,14 +648,19 @@ def _existing(out_path) -> dict | None:
 #: shipped file used): at coarse the bar's TRS scatters by +-27 % between packings and seed 0 is the
 #: weakest of three (docs/dem.md, Refinement); at default the bending stiffness scatters by 1.9 % but the TRS
 #: by +-26 % (three packings, 2026-12-14 16:05: 929 / 1463 / 972 MPa), so default is fitted on three as well
-DEFAULT_PACKINGS = {"coarse": 3, "default": 3, "fine": 1}
+#: With the softening matrix bond (docs/validation-dem.md) the fit runs on eight packings at coarse and default:
+#: a mean known to 2 % needs a packing CV up to 5.7 % on eight
+DEFAULT_PACKINGS = {"coarse": 8, "default": 8, "fine": 1}
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
               structure: str = "pb_only", start_from: str | None = None, cache_dir="default",
               only: str | None = None, fit_ucs: bool = False, packings: int | None = None,
-              workers: int | None = None, scheduler: str | None = None) -> dict:
+              workers: int | None = None, scheduler: str | None = None, softening: bool = True) -> dict:
     """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
+
+    softening: the matrix bonds soften with the fracture energy :func:`matrix_fracture_energy_j_m2` (False:
+    brittle, G_f = 0, the model before the softening law).
 
     If out_path already holds a file this calibration wrote, its levels not in ``resolutions`` are kept
     (values and history, read when the file is written), so the levels can be calibrated one at a time,
@@ -711,7 +738,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             levels[lvl], history[lvl] = calibrate_level(
                 lvl, seed=seed, progress=progress, log=log, structure=structure, start=start,
                 start_label=f"level {start_from!r} of {out_path}" if start is not None else "Table 4",
-                fit_ucs=fit_ucs, packings=per_level[lvl])
+                fit_ucs=fit_ucs, packings=per_level[lvl], softening=softening)
             dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
     finally:
         _CACHE["dir"] = None

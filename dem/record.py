@@ -169,7 +169,11 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     extra.update({"energies_j_per_m": sim.energies(), "dt_s": sim.dt, "dt_crit_s": sim.dt_crit,
                   "timestep_rule": sim.timestep_rule, "steps": sim.step,
                   "model": sim.model.stats, "grain_model": grain_model, "local_damping": sim.alpha,
-                  "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads})
+                  "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads,
+                  # the softening parallel bonds (dem.bonds.bond_law): how many there are, how many would snap
+                  # back (brittle at their peak instead), how many are softened but intact at the end
+                  "softening_bonds": {"n": sim.n_softening_bonds, "n_snapback": sim.n_snapback_bonds,
+                                      "n_softened_intact": int(((sim.pb_kap > 1.0) & (sim.pb_ok == 1)).sum())}})
     if ck is not None:
         extra["checkpoint"] = ck.info()
     if test == "compression":
