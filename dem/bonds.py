@@ -288,7 +288,8 @@ def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_
     d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1],
                                           w[i], w[j], ra, rb, dt)
     (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-        d, nx, ny, dus, dth, ra, rb, bd0[b], kn, knb, table[f, C_KNKS], table[f, C_MU], table[f, C_CBSIG], table[f, C_CBTAU], table[f, C_LAM],
+        d, nx, ny, dus, dth, ra, rb, bd0[b], kn, knb, table[f, C_KNKS], table[f, C_MU], table[f, C_CBSIG],
+        table[f, C_CBTAU], table[f, C_LAM],
         table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU], table[f, C_PBGF], pb0, cb0, c_fs[b], pb_fs[b],
         pb_m[b], pb_kap[b])
     store_bond(b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
@@ -486,7 +487,8 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, 
         d, nx, ny, dus, dth = pair_kinematics(x[i2], x[i2 + 1], x[j2], x[j2 + 1], v[i2], v[i2 + 1], v[j2], v[j2 + 1],
                                               w[i], w[j], ra, rb, dt)
         (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-            d, nx, ny, dus, dth, ra, rb, bk[b3 + K_D0], bk[b3 + K_KN], bk[b3 + K_KNB], table[f, C_KNKS], table[f, C_MU], table[f, C_CBSIG],
+            d, nx, ny, dus, dth, ra, rb, bk[b3 + K_D0], bk[b3 + K_KN], bk[b3 + K_KNB], table[f, C_KNKS],
+            table[f, C_MU], table[f, C_CBSIG],
             table[f, C_CBTAU], table[f, C_LAM], table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU],
             table[f, C_PBGF], pb0, cb0, c_fs[b], pb_fs[b], pb_m[b], pb_kap[b])
         c_fs[b] = cfs_n

@@ -215,7 +215,8 @@ class Simulation:
         if kn is None:
             kn = 2.0 * self.table[0, C_EC]        # rigid wall on a disc: twice a disc-disc contact, N/m
         elif self.timestep_rule == "spectral" and kn > 2.0 * self.table[0, C_EC]:
-            raise ValueError(f"wall {name!r}: kn = {kn:.4g} N/m is stiffer than the 2 E_c = {2.0 * self.table[0, C_EC]:.4g} "
+            raise ValueError(f"wall {name!r}: kn = {kn:.4g} N/m is stiffer than the 2 E_c = "
+                             f"{2.0 * self.table[0, C_EC]:.4g} "
                              f"N/m the spectral timestep assumed; allowed kn <= that (or timestep='pfc')")
         self.wall_names.append(name)
         self.wtype = np.append(self.wtype, wtype).astype(np.int64)

@@ -305,8 +305,8 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                            bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
                            wtype, wgeo, wkn, wptr, widx, wrow,
                            f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
-                           cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx,
+                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs, rb, pends, pe_ptr,
+                           damp, cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx,
                            sg_ptr, sg_lo, sg_hi, sg_run)
             wall_reactions(wtype, wptr, wrow, wforce)
             if has_clumps:

@@ -140,8 +140,8 @@ def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
 
 
 @njit(cache=True, error_model="numpy")     # as dem.bonds.bond_pass: a zero distance ends in the engine's check
-def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
-                  bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
+def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs,
+                  table, bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
                   gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs):
     """The thread's bond entries e0:e1 (:func:`pair_lists`' flags), on flat views of x, v, f (2n) and
     bk (3 nb) as dem.bonds._bond_pass: each bond's law (dem.bonds.bond_law), from the copies (buffer
@@ -161,7 +161,8 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
                                                   gv[rb, i, 1], gv[rb, j, 0], gv[rb, j, 1], gw[rb, i], gw[rb, j],
                                                   r[i], r[j], dt)
             (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
+                d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB],
+                table[fm, C_KNKS],
                 table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
                 table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b],
                 g_pb_m[rb, b], g_pb_kap[rb, b])
@@ -173,7 +174,8 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
             d, nx, ny, dus, dth = pair_kinematics(x[2 * i], x[2 * i + 1], x[2 * j], x[2 * j + 1], v[2 * i],
                                                   v[2 * i + 1], v[2 * j], v[2 * j + 1], w[i], w[j], r[i], r[j], dt)
             (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
+                d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB],
+                table[fm, C_KNKS],
                 table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
                 table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], pb, bonded, c_fs[b], pb_fs[b], pb_m[b],
                 pb_kap[b])
@@ -261,8 +263,8 @@ def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
                           last)
                 continue
             _bond_entries(sg_lo[sg], sg_hi[sg], rb, last, step, dt, x1, v1, w, r, bi, bj, bfam, bk.reshape(bk.size),
-                          pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, bft, brk_step, brk_mode, brk_xy, released, bl_idx,
-                          bl_flag, f1, tq,
+                          pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, bft, brk_step, brk_mode, brk_xy, released,
+                          bl_idx, bl_flag, f1, tq,
                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs)
         # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)
         for e in range(cl_ptr[t], cl_ptr[t + 1]):

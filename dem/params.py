@@ -168,7 +168,11 @@ def load(params=None, level: str | None = None) -> tuple[dict, str]:
 
 
 def params_hash(level_block: dict) -> str:
-    """sha256 of one level's family blocks (sorted keys): identifies the numbers used."""
+    """sha256 of one level's family blocks (sorted keys): identifies the numbers used. An optional field at
+    its default (:data:`OPTIONAL_FIELDS`) is left out, so a block hashes the same with or without it (and as
+    it did before the field existed)."""
+    level_block = {fam: ({k: v for k, v in blk.items() if not (k in OPTIONAL_FIELDS and v == OPTIONAL_FIELDS[k])}
+                         if isinstance(blk, dict) else blk) for fam, blk in level_block.items()}
     text = json.dumps(level_block, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
