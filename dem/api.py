@@ -18,7 +18,7 @@ __all__ = ["GRAIN_MODELS", "TESTS", "calibrate", "params_hash", "run", "run_cach
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None,
-              fit_ucs=False, packings=None, workers=None, scheduler=None) -> dict:
+              fit_ucs=False, packings=None, workers=None, scheduler=None, softening=True) -> dict:
     """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``.
 
     Levels of an existing file at out_path that are not recalibrated are kept; ``start_from`` names one
@@ -27,13 +27,14 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=No
     ``fit_ucs`` fits the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off by default: at coarse
     it costs the Table 5 segment a quarter of its strength, docs/dem.md); ``packings`` fits the matrix
     bar's E and TRS on their mean over that many packings (None: the level's default,
-    :data:`dem.calibrate.DEFAULT_PACKINGS`, what the shipped file used: 3 at coarse, 1 at default);
+    :data:`dem.calibrate.DEFAULT_PACKINGS`);
     ``workers`` / ``scheduler``: the independent runs on a dask LocalCluster of that many processes or on
-    the cluster at that address (the same numbers as one process)."""
+    the cluster at that address (the same numbers as one process); ``softening``: the matrix bonds soften
+    with the lab-derived fracture energy (docs/dem-softening.md; False: brittle)."""
     from .calibrate import calibrate as _calibrate
     return _calibrate(out_path, resolutions=resolutions, progress=progress, start_from=start_from,
                       cache_dir="default" if cache else None, only=only, fit_ucs=fit_ucs, packings=packings,
-                      workers=workers, scheduler=scheduler)
+                      workers=workers, scheduler=scheduler, softening=softening)
 
 
 def params_hash(params=None, resolution="coarse") -> str:

@@ -1,0 +1,54 @@
+"""The DEM's golden regression records at coarse (tests/dem/goldens_coarse.json, written by
+bench/dem_goldens.py, which records the commit, command, date and tolerances): a change that moves the
+matrix bar's or the Table 5 segment's bend, or the matrix UCS, past its tolerance fails here.
+
+Regenerating the goldens is a deliberate commit (``PYTHONPATH=. python bench/dem_goldens.py``), and so is a
+new shipped parameter file: the goldens name the parameter hash they were made with."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+GOLDENS = json.loads((ROOT / "tests" / "dem" / "goldens_coarse.json").read_text())
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("dem_goldens", ROOT / "bench" / "dem_goldens.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _check(name):
+    g = GOLDENS["runs"][name]
+    script = _script()
+    got = script.measure(name)
+    assert got["params_hash"] == g["params_hash"], (
+        f"the shipped coarse parameters are not those golden {name!r} was made with (commit {g['commit']}): "
+        f"regenerate the goldens with bench/dem_goldens.py in the commit that ships them")
+    bad = script.compare(name, got, g)
+    assert not bad, "; ".join(bad) + f" (golden from commit {g['commit']}, {g['date_utc']}: {g['command']})"
+
+
+def test_golden_tolerances_are_the_scripts():
+    """The file's tolerances are the script's (a hand edit of the file would show here)."""
+    script = _script()
+    for name, g in GOLDENS["runs"].items():
+        assert {q: list(t) for q, t in script.TOLERANCES[name].items()} == g["tolerances"], name
+        assert g["commit"] and g["command"] and g["date_utc"]
+
+
+def test_matrix_bar_bend_matches_golden():
+    _check("matrix_bend")
+
+
+def test_matrix_ucs_matches_golden():
+    _check("matrix_ucs")
+
+
+@pytest.mark.slow
+def test_table5_segment_bend_matches_golden():
+    _check("segment_bend")
