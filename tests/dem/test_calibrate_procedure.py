@@ -104,7 +104,7 @@ def test_packings_fit_the_mean_over_packings_not_one_packing(monkeypatch):
 
 
 def test_calibrate_uses_each_levels_default_packings(monkeypatch, tmp_path):
-    """Without --packings each level takes DEFAULT_PACKINGS (what the shipped file used): three at coarse."""
+    """Without --packings each level takes DEFAULT_PACKINGS: eight at coarse (a mean to 2 % at a CV of 5.7 %)."""
     seen = {}
 
     def fake_level(lvl, **kw):
@@ -114,7 +114,7 @@ def test_calibrate_uses_each_levels_default_packings(monkeypatch, tmp_path):
     monkeypatch.setattr(C, "calibrate_level", fake_level)
     doc = C.calibrate(tmp_path / "p.json", resolutions=("coarse", "default"), log=lambda *a: None, cache_dir=None)
     assert seen == {"coarse": C.DEFAULT_PACKINGS["coarse"], "default": C.DEFAULT_PACKINGS["default"]}
-    assert C.DEFAULT_PACKINGS["coarse"] == 3
+    assert C.DEFAULT_PACKINGS["coarse"] == 8
     assert doc["provenance"]["matrix_packings"] == seen
     C.calibrate(tmp_path / "q.json", resolutions=("coarse",), log=lambda *a: None, cache_dir=None, packings=2)
     assert seen["coarse"] == 2
@@ -145,3 +145,25 @@ def test_grit_mean_runs_the_levels_packings_and_reports_their_standard_error(mon
     seen.clear()
     C.grit_mean("grit-h230", "fine", C.start_level("pb_only"))
     assert seen == list(range(C.GRIT_PACKINGS["fine"])) == [0, 1, 2]
+
+
+def test_matrix_fracture_energy_is_the_lab_bars_energy_at_its_peak_per_section():
+    """G_f = TRS^2 S / (18 E): the elastic energy F^2 / (2 k) of the lab's bar at its peak over b h."""
+    from cases import get_layout
+    spec = get_layout("matrix").specimen
+    b, h, s = spec.thickness_mm * 1e-3, spec.height_mm * 1e-3, spec.span_mm * 1e-3
+    trs, e = C.TARGETS["trs_mpa"] * 1e6, C.TARGETS["e_gpa"] * 1e9
+    f = 2.0 * trs * b * h**2 / (3.0 * s)
+    k = 48.0 * e * (b * h**3 / 12.0) / s**3
+    assert C.matrix_fracture_energy_j_m2() == pytest.approx(f * f / (2.0 * k) / (b * h), rel=1e-12)
+    assert s == pytest.approx(0.025)                       # the paper's span (Chen et al. 2018, Sec. 2)
+
+
+def test_calibrate_level_softens_the_matrix_only(monkeypatch):
+    _synthetic(monkeypatch, ratio_floor=0.0)
+    level, hist = C.calibrate_level("coarse", log=lambda *a: None)
+    assert level["matrix"]["pb_fracture_energy_j_m2"] == C.matrix_fracture_energy_j_m2()
+    assert level["boundary"]["pb_fracture_energy_j_m2"] == 0.0 and level["diamond"]["pb_fracture_energy_j_m2"] == 0.0
+    assert hist["matrix_fracture_energy_j_m2"] == C.matrix_fracture_energy_j_m2()
+    brittle, _ = C.calibrate_level("coarse", log=lambda *a: None, softening=False)
+    assert brittle["matrix"]["pb_fracture_energy_j_m2"] == 0.0
