@@ -9,6 +9,7 @@
     dtrs compare [CASE]             DEM and FEM on one case and the matrix, beside the paper
                                     (and on the grit-shear tests of Table 3, over orientation)
     dtrs grit                       DEM and FEM grit shear at H = 230/280 um over orientation
+    dtrs diagnose MEASURED.csv      what the model gets wrong, its cause, the gain (compare/diagnose)
 
 Every subcommand takes --help; --json prints machine-readable output.
 A bad case name, spec or file exits with status 2 and a message that names
@@ -364,6 +365,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
     p_cal.set_defaults(func=cmd_calibrate)
+
+    from compare.diagnose.command import add_parser as add_diagnose_parser
+
+    add_diagnose_parser(sub)
     return parser
 
 

@@ -58,7 +58,7 @@ def build_grit_model(layout: Layout, params: dict, resolution="coarse"):
                             "(a grit:h_um=...,size_um=... layout)")
     fmesh = build_mesh(layout, grit_resolution(resolution))
     mesh = fmesh.mesh
-    bulk, coh, is_matrix = material_operators(fmesh, params)
+    bulk, coh, is_matrix = material_operators(fmesh, params, layout)
     bottom, _ = fmesh.boundary_nodes(0.0)
     # pusher node: on the grain's boundary, left of the centre, nearest to the push height
     top = layout.specimen.height_mm

@@ -1,0 +1,341 @@
+"""`dtrs diagnose`: from measured rows to a diagnosis (runs, uncertainty, selection, gain, rerun).
+
+Steps (docs/diagnosis.md):
+
+1. rows: the measured rows of a quantity this module can model (:data:`MODELLED`); calibration
+   targets of the solver's parameter file are reported but kept out of the test (they agree by
+   construction); the rest are listed as not modelled.
+2. the baseline on every case, at ``layout_seeds`` layouts of the case's recipe (the lab's grain
+   placement is unknown): the mean is the prediction, the standard deviation the layout spread;
+   the numerical uncertainty from a rerun of ``refine_cases`` cases one resolution finer.
+3. screening: every mechanism at its grid (:data:`compare.diagnose.screen.SCREEN_GRID`) on
+   every case, a surrogate per mechanism.
+4. the selection and the held-out gain (:mod:`compare.diagnose.stats`).
+5. the full rerun of the chosen cause at its fitted value on every case.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cases import CasesError, get_layout
+from cases.mechanisms import GRAIN_KEYS, MECHANISMS, extend
+from cases.measured import Measurement
+from cases.spec import format_spec, parse_spec
+
+from . import stats
+from .runs import base_constants, extended_params, model_run, solver_params
+from .screen import SCREEN_GRID, Surrogate, theta_nodes
+
+
+class DiagnoseError(CasesError):
+    """Bad input to the diagnosis (found before any run)."""
+
+
+#: measured quantity -> (test, record field)
+MODELLED = {"trs_mpa": ("bend", "trs_mpa"), "stiffness_n_per_mm": ("bend", "stiffness_n_per_mm"),
+            "critical_force_n": ("grit_shear", "critical_force_n")}
+
+#: the parameter files' calibration targets as measured rows (case, quantity)
+CALIBRATION_ROWS = {
+    "fem": {("matrix", "e_gpa"), ("matrix", "trs_mpa"), ("grit-h230", "critical_force_n")},
+    "dem": {("matrix", "e_gpa"), ("matrix", "trs_mpa"), ("matrix", "ucs_mpa"), ("grit-h230", "critical_force_n"),
+            ("grit-h280", "critical_force_n")},
+}
+FINER = {"coarse": "default", "default": "fine"}
+
+
+@dataclass
+class Row:
+    case: str
+    quantity: str
+    value: float
+    sem: float | None
+    source: str
+    test: str
+    field: str
+    role: str = "test"  # "test" or "calibration"
+    baseline: float = float("nan")
+    s_layout: float = 0.0
+    s_num: float = 0.0
+    layouts: list = field(default_factory=list)  # baseline values per layout seed
+
+
+def _seeded_specs(case: str, k: int) -> list[str]:
+    """The case and k - 1 further layouts of its recipe (random and mix specs: other seeds)."""
+    lay = get_layout(case)
+    spec = lay.spec or case
+    try:
+        p = parse_spec(spec)
+    except CasesError:
+        return [case]
+    if p.kind not in ("random", "mix"):
+        return [case]
+    seed = int(p.params.get("seed", 0))
+    out = [case]
+    for j in range(1, k):
+        q = dict(p.params)
+        q["seed"] = seed + 7919 * j  # far from the neighbouring seeds a user would list as other cases
+        out.append(format_spec(type(p)(p.kind, q)))
+    return out
+
+
+def _value(rec, fld: str) -> float:
+    v = getattr(rec, fld)
+    if v is None or not math.isfinite(v):
+        raise RuntimeError(f"run of {rec.case}: {fld} is {v!r}")
+    return float(v)
+
+
+# ------------------------------------------------------------------ running
+def _job(job):
+    """One model run (module level so that dask can ship it): returns the record's value."""
+    case, mech, theta, solver, test, resolution, store, fld = job
+    layout = get_layout(case)
+    params = solver_params(solver, resolution)
+    if mech is None:
+        rec, _ = model_run(layout, solver, test, resolution, params, store)
+        return _value(rec, fld), None
+    ext = extend(layout, mech, theta, base_constants(solver, params, resolution))
+    rec, _ = model_run(ext.layout, solver, test, resolution, extended_params(solver, params, ext, resolution),
+                       store)
+    return _value(rec, fld), ext.levers.fixture_compliance_factor
+
+
+def run_jobs(jobs: list, scheduler: str | None = None, workers: int | None = None, progress: bool = True) -> list:
+    """Values of the jobs in order: in this process, on a local dask cluster (workers > 1) or at scheduler."""
+    if not jobs:
+        return []
+    if scheduler is None and (workers or 1) <= 1:
+        out = []
+        for k, j in enumerate(jobs, 1):
+            out.append(_job(j))
+            if progress:
+                print(f"  run {k}/{len(jobs)}: {j[0]} {j[1] or 'baseline'} {j[2] if j[2] is not None else ''}",
+                      flush=True)
+        return out
+    from dask.distributed import Client, LocalCluster
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futs = client.map(_job, jobs, pure=False)
+        return client.gather(futs)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _no_op(layout, mech, theta, solver, params, resolution) -> bool:
+    ext = extend(layout, mech, theta, base_constants(solver, params, resolution))
+    lv = ext.levers
+    return (ext.layout == layout and lv.interface_stiffness_factor == 1.0 and lv.matrix_modulus_factor == 1.0
+            and lv.fixture_compliance_factor == 0.0)
+
+
+def _dem_honours(layout, mech, theta, params, resolution) -> bool:
+    """The DEM hook covers the global levers only (see docs/mechanisms.md): no per-grain factors."""
+    ext = extend(layout, mech, theta, base_constants("dem", params, resolution))
+    return not any(k in g.props for g in ext.layout.grains for k in GRAIN_KEYS)
+
+
+# ------------------------------------------------------------------ features
+FEATURES = ("concentration_pct", "mean_size_um", "tensile_face_distance_mm", "nearest_neighbour_mean_mm")
+
+
+def layout_features(case) -> list[float]:
+    """The catch-all's features of a case (a name, a spec or a Layout): FEATURES, in that order."""
+    lay = case if not isinstance(case, str) else get_layout(case)
+    s = lay.summary()
+    if lay.count == 0:
+        return [0.0, 0.0, lay.specimen.height_mm, lay.specimen.length_mm]
+    return [s["concentration_pct"], float(np.mean([g.size_um for g in lay.grains])),
+            s["tensile_face_distance_mm"] or lay.specimen.height_mm,
+            s["nearest_neighbour_mean_mm"] or lay.specimen.length_mm]
+
+
+# ------------------------------------------------------------------ the run
+@dataclass
+class Diagnosis:
+    solver: str
+    resolution: str
+    rows: list[Row]
+    not_modelled: list[dict]
+    selection: stats.Selection | None
+    surrogates: dict
+    gain: dict
+    rerun: dict
+    notes: list[str]
+    settings: dict
+
+
+def prepare_rows(measured: list[Measurement], solver: str, assumed_cv: float | None) -> tuple[list[Row], list[dict]]:
+    rows, skipped = [], []
+    for m in measured:
+        if m.quantity not in MODELLED:
+            skipped.append({"case": m.case, "quantity": m.quantity, "why": "not a quantity the diagnosis models "
+                                                                          f"(allowed {list(MODELLED)})"})
+            continue
+        test, fld = MODELLED[m.quantity]
+        sem = m.sem
+        if sem is None and assumed_cv is not None:
+            sem = assumed_cv * abs(m.value) / math.sqrt(m.n or 1)
+        role = "calibration" if (m.case, m.quantity) in CALIBRATION_ROWS.get(solver, set()) else "test"
+        rows.append(Row(m.case, m.quantity, m.value, sem, m.source, test, fld, role))
+    return rows, skipped
+
+
+def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str = "coarse", store: str | Path = ".",
+             mechanisms: list[str] | None = None, layout_seeds: int = 2, refine_cases: int = 1,
+             assumed_cv: float | None = None, scheduler: str | None = None, workers: int | None = None,
+             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True) -> Diagnosis:
+    if solver not in ("fem", "dem"):
+        raise DiagnoseError(f"solver = {solver!r}: allowed ['dem', 'fem']")
+    mechanisms = list(MECHANISMS) if mechanisms is None else list(mechanisms)
+    for m in mechanisms:
+        if m not in MECHANISMS:
+            raise DiagnoseError(f"mechanism {m!r}: not in the catalogue; allowed {list(MECHANISMS)}")
+    if isinstance(layout_seeds, bool) or not isinstance(layout_seeds, int) or layout_seeds < 1:
+        raise DiagnoseError(f"layout_seeds = {layout_seeds!r}: allowed an integer >= 1")
+    if isinstance(refine_cases, bool) or not isinstance(refine_cases, int) or refine_cases < 0:
+        raise DiagnoseError(f"refine_cases = {refine_cases!r}: allowed an integer >= 0")
+    if assumed_cv is not None and not (0 < assumed_cv < 1):
+        raise DiagnoseError(f"assumed_cv = {assumed_cv!r}: allowed a number in (0, 1)")
+    rows, skipped = prepare_rows(measured, solver, assumed_cv)
+    notes = []
+    test_rows = [r for r in rows if r.role == "test"]
+    if not test_rows:
+        raise DiagnoseError("no measured row the diagnosis can test: every modelled row is a calibration target "
+                            f"of the {solver} parameter file, or no row has a modelled quantity ({list(MODELLED)})")
+    missing = [r for r in test_rows if r.sem is None]
+    if missing:
+        notes.append(f"{len(missing)} row(s) report no scatter (std or n empty): their measurement uncertainty is "
+                     "taken as 0, so the test rests on the numerical and layout uncertainty alone; pass "
+                     "--assumed-cv to state one")
+    params = solver_params(solver, resolution)
+    store = Path(store)
+    rng = np.random.default_rng(seed)
+
+    # 2. baseline at several layouts, numerical refinement
+    jobs, where = [], []
+    for k, r in enumerate(rows):
+        for spec in _seeded_specs(r.case, layout_seeds if r.role == "test" else 1):
+            jobs.append((spec, None, None, solver, r.test, resolution, str(store), r.field))
+            where.append(k)
+    refine = [k for k, r in enumerate(rows) if r.role == "test"][:refine_cases]
+    if refine and resolution not in FINER:
+        notes.append(f"no resolution finer than {resolution!r}: numerical uncertainty not estimated")
+        refine = []
+    for k in refine:
+        jobs.append((rows[k].case, None, None, solver, rows[k].test, FINER[resolution], str(store), rows[k].field))
+        where.append(("fine", k))
+    # 3. screening jobs
+    scr = []
+    for m in mechanisms:
+        for v in theta_nodes(m):
+            if v == MECHANISMS[m].fitted.null:
+                continue
+            for k, r in enumerate(rows):
+                if r.role != "test":
+                    continue
+                lay = get_layout(r.case)
+                if _no_op(lay, m, float(v), solver, params, resolution):
+                    continue
+                if solver == "dem" and not _dem_honours(lay, m, float(v), params, resolution):
+                    raise DiagnoseError(f"mechanism {m!r} sets per-grain interface factors, which the DEM does not "
+                                        "honour yet (docs/mechanisms.md); leave it out with --mechanisms")
+                jobs.append((r.case, m, float(v), solver, r.test, resolution, str(store), r.field))
+                where.append(("scr", m, float(v), k))
+                scr.append(len(jobs) - 1)
+    needs_matrix = any(r.field == "stiffness_n_per_mm" for r in test_rows) and "stiff_matrix" in mechanisms
+    if needs_matrix:
+        jobs.append(("matrix", None, None, solver, "bend", resolution, str(store), "stiffness_n_per_mm"))
+        where.append(("kmatrix",))
+    if progress:
+        print(f"diagnose: {len(jobs)} model runs (stored ones are reused) in {store}", flush=True)
+    values = run_jobs(jobs, scheduler, workers, progress)
+
+    k_matrix = None
+    fine = {}
+    screen = {}
+    per_layout: dict[int, list[float]] = {}
+    for w, (val, comp) in zip(where, values):
+        if isinstance(w, int):
+            per_layout.setdefault(w, []).append(val)
+        elif w[0] == "fine":
+            fine[w[1]] = val
+        elif w[0] == "scr":
+            screen[(w[1], w[2], w[3])] = (val, comp)
+        else:
+            k_matrix = val
+    for k, r in enumerate(rows):
+        r.layouts = per_layout[k]
+        r.baseline = float(per_layout[k][0])  # the named layout; the others give the spread
+        r.s_layout = float(np.std(per_layout[k], ddof=1)) if len(per_layout[k]) > 1 else 0.0
+    rel_num = max((abs(fine[k] - rows[k].layouts[0]) / abs(rows[k].layouts[0]) for k in fine), default=0.0)
+    for r in test_rows:
+        r.s_num = rel_num * abs(r.baseline)
+    if refine:
+        notes.append(f"numerical uncertainty: {100 * rel_num:.2g} % of each value (largest relative change "
+                     f"{resolution} -> {FINER[resolution]} over {len(refine)} case(s))")
+
+    # surrogates on the test rows
+    idx = [k for k, r in enumerate(rows) if r.role == "test"]
+    surrogates = {}
+    for m in mechanisms:
+        nodes = theta_nodes(m)
+        rel = np.zeros((nodes.size, len(idx)))
+        for a, v in enumerate(nodes):
+            for c, k in enumerate(idx):
+                if (m, float(v), k) in screen:
+                    val, comp = screen[(m, float(v), k)]
+                    if comp and rows[k].field == "stiffness_n_per_mm":
+                        val = 1.0 / (1.0 / val + comp / k_matrix)
+                    rel[a, c] = val / rows[k].layouts[0] - 1.0
+        surrogates[m] = Surrogate(m, nodes, rel)
+    y = np.array([rows[k].value for k in idx])
+    b = np.array([rows[k].baseline for k in idx])
+    sig = np.array([math.sqrt((rows[k].sem or 0.0) ** 2 + rows[k].s_num ** 2 + rows[k].s_layout ** 2) for k in idx])
+    if np.any(sig <= 0):
+        bad = [rows[idx[i]].case for i in np.flatnonzero(sig <= 0)]
+        raise DiagnoseError(f"rows {bad}: total uncertainty 0 (no scatter reported, one layout, no refinement); "
+                            "pass --assumed-cv, --layout-seeds >= 2 or --refine-cases >= 1")
+    feats = np.array([layout_features(rows[k].case) + [float(rows[k].quantity == q) for q in
+                                                       sorted({rows[j].quantity for j in idx})[1:]] for k in idx])
+    sel = stats.select(y, b, sig, surrogates, feats, rng, bootstrap)
+    rb, re_, folds, pred_cv = stats.held_out_gain(y, b, sig, surrogates, feats, rng, bootstrap)
+    gain = {"rmse_baseline": rb, "rmse_extended": re_, "folds": folds, "pred_extended_cv": pred_cv.tolist(),
+            "method": "leave-one-out over the test rows; the whole selection redone in each fold"}
+
+    # 5. full rerun of the cause at its fitted value
+    rerun = {}
+    if sel.cause is not None:
+        c = next(c for c in sel.candidates if c.name == sel.cause)
+        theta = c.fitted["theta"]
+        jobs = [(rows[k].case, sel.cause, theta, solver, rows[k].test, resolution, str(store), rows[k].field)
+                for k in idx]
+        vals = run_jobs(jobs, scheduler, workers, progress)
+        full = []
+        for (val, comp), k in zip(vals, idx):
+            if comp and rows[k].field == "stiffness_n_per_mm":
+                val = 1.0 / (1.0 / val + comp / k_matrix)
+            full.append(val)
+        full = np.array(full)
+        rerun = {"mechanism": sel.cause, "theta": theta, "values": full.tolist(),
+                 "surrogate_values": c.pred.tolist(),
+                 "rmse_in_sample_rerun": float(np.sqrt(np.mean((y - full) ** 2))),
+                 "surrogate_error_max_rel": float(np.max(np.abs(full / c.pred - 1.0)))}
+    settings = {"mechanisms": mechanisms, "layout_seeds": layout_seeds, "refine_cases": refine_cases,
+                "assumed_cv": assumed_cv, "bootstrap": bootstrap, "alpha": stats.ALPHA, "seed": seed,
+                "store": str(store), "features": list(FEATURES), "screen_grid": {m: list(SCREEN_GRID[m])
+                                                                                 for m in mechanisms}}
+    return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings)

@@ -1,0 +1,124 @@
+"""Make the stored FEM runs the diagnosis tests plant effects with (writes fem_runs.json beside this file).
+
+For each case below: the baseline, every mechanism of the catalogue at its screening grid and at one
+further value the tests keep to themselves (``hidden``), and one effect outside the catalogue (the
+matrix's tensile strength times OUTSIDE_FT_FACTOR). Runs are cached per input in --store, so an
+interrupted make resumes; the JSON is rewritten after every finished run.
+
+    PYTHONPATH=$PWD python tests/diagnose/data/make_fem_runs.py --store /tmp/diag-store --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import datetime
+import json
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[3]
+sys.path.insert(0, str(ROOT))
+
+from cases import Specimen, atomic_write_text  # noqa: E402
+from cases import generators as G  # noqa: E402
+from compare.diagnose.runs import model_run, run_extension, solver_params  # noqa: E402
+from compare.diagnose.screen import SCREEN_GRID  # noqa: E402
+
+#: a half-size bar (15 x 3 mm, span 12.5 mm): the same physics and mesh sizes at a quarter of the cost
+SPECIMEN = Specimen(length_mm=15.0, height_mm=3.0, span_mm=12.5, pin_radius_mm=1.25, thickness_mm=12.0)
+CASES = {
+    "r25-550": lambda: G.random(conc_pct=25, size_um=550, seed=9101, specimen=SPECIMEN, name="r25-550"),
+    "r50-550": lambda: G.random(conc_pct=50, size_um=550, seed=9102, specimen=SPECIMEN, name="r50-550"),
+    "r25-380": lambda: G.random(conc_pct=25, size_um=380, seed=9103, specimen=SPECIMEN, name="r25-380"),
+    "mix-550-270": lambda: G.mixed({550.0: 3, 270.0: 12}, seed=9104, specimen=SPECIMEN, name="mix-550-270"),
+    "row-face": lambda: G.rows(n_rows=1, count=5, size_um=550, edge_mm=0.4, specimen=SPECIMEN, name="row-face"),
+}
+#: values the tests plant (never on the screening grid)
+HIDDEN = {"thermal_residual": 0.0095, "porous_halo": 0.45, "size_dependent_interface": 1.1,
+          "shear_weak_interface": 0.3, "stiff_matrix": 5.0, "tensile_face_grains": 0.2,
+          "clustered_grains": 0.2}
+OUTSIDE_FT_FACTOR = 0.9
+OUT = Path(__file__).with_name("fem_runs.json")
+
+
+def _one(job):
+    case, mech, theta, role, store = job
+    layout = CASES[case]()
+    t0 = time.perf_counter()
+    if role == "outside":
+        p = solver_params("fem")
+        p = copy.deepcopy(p)
+        p["matrix"]["ft_mpa"] *= OUTSIDE_FT_FACTOR
+        rec, _ = model_run(layout, "fem", "bend", "coarse", p, store)
+    else:
+        rec, _ = run_extension(layout, mech, theta, "fem", "bend", "coarse", store)
+    return dict(case=case, mechanism=mech, theta=theta, role=role, trs_mpa=rec.trs_mpa,
+                stiffness_n_per_mm=rec.stiffness_n_per_mm, wall_s=rec.wall_s,
+                termination=rec.extra.get("termination"), elapsed_s=time.perf_counter() - t0)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--store", required=True)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    # in the order they are needed, so that an interrupted make leaves the most useful set
+    jobs = [(c, None, None, "baseline", args.store) for c in CASES]
+    jobs += [(c, None, None, "outside", args.store) for c in CASES]
+    for m, grid in SCREEN_GRID.items():
+        jobs += [(c, m, float(grid[-1]), "grid", args.store) for c in CASES]
+        jobs += [(c, m, HIDDEN[m], "hidden", args.store) for c in CASES]
+        jobs += [(c, m, float(v), "grid", args.store) for c in CASES for v in grid[:-1]]
+    # a mechanism that leaves a case unchanged (e.g. the size effect on one grain size) is the baseline run
+    from cases.mechanisms import extend
+    from compare.diagnose.runs import base_constants
+    base = base_constants("fem", solver_params("fem"))
+    keep = []
+    for j in jobs:
+        if j[1] is not None:
+            lay = CASES[j[0]]()
+            ext = extend(lay, j[1], j[2], base)
+            if ext.layout == lay and all(abs(getattr(ext.levers, f) - n) < 1e-12 for f, n in
+                                         (("interface_stiffness_factor", 1), ("matrix_modulus_factor", 1))):
+                keep.append(("same", j))
+                continue
+        keep.append(("run", j))
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain"], capture_output=True,
+                                text=True).stdout.strip())
+    rows = []
+    for kind, j in keep:
+        if kind == "same":
+            rows.append(dict(case=j[0], mechanism=j[1], theta=j[2], role=j[3], same_as_baseline=True))
+
+    def write():
+        data = {"provenance": {"written_by": "tests/diagnose/data/make_fem_runs.py", "commit": head,
+                               "worktree_dirty": dirty, "command": " ".join(sys.argv),
+                               "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                               "solver": "fem", "resolution": "coarse", "test": "bend",
+                               "outside_effect": f"matrix.ft_mpa x {OUTSIDE_FT_FACTOR}"},
+                "cases": {k: f().to_dict() for k, f in CASES.items()}, "hidden": HIDDEN, "runs": rows}
+        atomic_write_text(OUT, json.dumps(data, indent=1))
+
+    todo = [j for kind, j in keep if kind == "run"]
+    print(f"{len(todo)} runs, {len(keep) - len(todo)} equal to the baseline", flush=True)
+    with ProcessPoolExecutor(args.workers) as pool:
+        futs = {pool.submit(_one, j): j for j in todo}
+        for k, f in enumerate(as_completed(futs), 1):
+            j = futs[f]
+            try:
+                row = f.result()
+            except Exception as exc:  # a failed run is recorded, never silently dropped
+                row = dict(case=j[0], mechanism=j[1], theta=j[2], role=j[3], error=f"{type(exc).__name__}: {exc}")
+            rows.append(row)
+            print(k, row, flush=True)
+            write()
+    write()
+
+
+if __name__ == "__main__":
+    main()
