@@ -32,6 +32,8 @@ def add_parser(sub) -> None:
                    help="cases rerun one resolution finer for the numerical uncertainty (default 1; 0: none)")
     p.add_argument("--assumed-cv", type=float, metavar="CV",
                    help="specimen coefficient of variation for rows that report no std (sem = CV value / sqrt n)")
+    p.add_argument("--screen", choices=("all", "far"), default="all",
+                   help="screening runs per mechanism and case: every grid value (default) or the far end only")
     p.add_argument("--bootstrap", type=int, default=400, metavar="B", help="null replicates (default 400)")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     p.add_argument("--workers", type=int, metavar="N", help="local dask workers for the model runs (default: none, "
@@ -60,7 +62,7 @@ def cmd_diagnose(args) -> int:
     store = Path(args.store) if args.store else out / "runs"
     d = diagnose(rows, solver=args.solver, resolution=args.resolution, store=store, mechanisms=mechs,
                  layout_seeds=args.layout_seeds, refine_cases=args.refine_cases, assumed_cv=args.assumed_cv,
-                 scheduler=args.scheduler, workers=args.workers, bootstrap=args.bootstrap, seed=args.seed,
+                 scheduler=args.scheduler, workers=args.workers, bootstrap=args.bootstrap, seed=args.seed, screen=args.screen,
                  progress=not args.quiet)
     j = write(d, out)
     if args.json:

@@ -148,6 +148,12 @@ def _dem_honours(layout, mech, theta, params, resolution) -> bool:
     return not any(k in g.props for g in ext.layout.grains for k in GRAIN_KEYS)
 
 
+def _nodes(m: str, screen: str) -> np.ndarray:
+    if screen == "all":
+        return theta_nodes(m)
+    return np.array(sorted((MECHANISMS[m].fitted.null, float(SCREEN_GRID[m][-1]))), float)
+
+
 # ------------------------------------------------------------------ features
 FEATURES = ("concentration_pct", "mean_size_um", "tensile_face_distance_mm", "nearest_neighbour_mean_mm")
 
@@ -197,7 +203,11 @@ def prepare_rows(measured: list[Measurement], solver: str, assumed_cv: float | N
 def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str = "coarse", store: str | Path = ".",
              mechanisms: list[str] | None = None, layout_seeds: int = 2, refine_cases: int = 1,
              assumed_cv: float | None = None, scheduler: str | None = None, workers: int | None = None,
-             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True) -> Diagnosis:
+             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "all") -> Diagnosis:
+    """The whole diagnosis of measured rows (see the module docstring); ``screen``: "all" runs every value of
+    the screening grid, "far" only its far end (a linear surrogate, half the screening runs)."""
+    if screen not in ("all", "far"):
+        raise DiagnoseError(f"screen = {screen!r}: allowed 'all' or 'far'")
     if solver not in ("fem", "dem"):
         raise DiagnoseError(f"solver = {solver!r}: allowed ['dem', 'fem']")
     mechanisms = list(MECHANISMS) if mechanisms is None else list(mechanisms)
@@ -228,7 +238,9 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
     # 2. baseline at several layouts, numerical refinement
     jobs, where = [], []
     for k, r in enumerate(rows):
-        for spec in _seeded_specs(r.case, layout_seeds if r.role == "test" else 1):
+        if r.role != "test":
+            continue  # a calibration target agrees by construction: not rerun, not tested
+        for spec in _seeded_specs(r.case, layout_seeds):
             jobs.append((spec, None, None, solver, r.test, resolution, str(store), r.field))
             where.append(k)
     refine = [k for k, r in enumerate(rows) if r.role == "test"][:refine_cases]
@@ -241,7 +253,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
     # 3. screening jobs
     scr = []
     for m in mechanisms:
-        for v in theta_nodes(m):
+        for v in _nodes(m, screen):
             if v == MECHANISMS[m].fitted.null:
                 continue
             for k, r in enumerate(rows):
@@ -278,6 +290,8 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         else:
             k_matrix = val
     for k, r in enumerate(rows):
+        if r.role != "test":
+            continue
         r.layouts = per_layout[k]
         r.baseline = float(per_layout[k][0])  # the named layout; the others give the spread
         r.s_layout = float(np.std(per_layout[k], ddof=1)) if len(per_layout[k]) > 1 else 0.0
@@ -292,7 +306,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
     idx = [k for k, r in enumerate(rows) if r.role == "test"]
     surrogates = {}
     for m in mechanisms:
-        nodes = theta_nodes(m)
+        nodes = _nodes(m, screen)
         rel = np.zeros((nodes.size, len(idx)))
         for a, v in enumerate(nodes):
             for c, k in enumerate(idx):
@@ -335,7 +349,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                  "rmse_in_sample_rerun": float(np.sqrt(np.mean((y - full) ** 2))),
                  "surrogate_error_max_rel": float(np.max(np.abs(full / c.pred - 1.0)))}
     settings = {"mechanisms": mechanisms, "layout_seeds": layout_seeds, "refine_cases": refine_cases,
-                "assumed_cv": assumed_cv, "bootstrap": bootstrap, "alpha": stats.ALPHA, "seed": seed,
-                "store": str(store), "features": list(FEATURES), "screen_grid": {m: list(SCREEN_GRID[m])
-                                                                                 for m in mechanisms}}
+                "assumed_cv": assumed_cv, "screen": screen, "bootstrap": bootstrap, "alpha": stats.ALPHA, "seed": seed,
+                "store": str(store), "features": list(FEATURES),
+                "screen_grid": {m: _nodes(m, screen).tolist() for m in mechanisms}}
     return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings)

@@ -32,8 +32,8 @@ def to_dict(d) -> dict:
         "chi2_after": _f(sel.chi2_after), "p_after": _f(sel.p_after),
         "rmse_baseline": d.gain["rmse_baseline"], "rmse_extended": d.gain["rmse_extended"],
         "gain": d.gain, "rerun": d.rerun,
-        "rows": [{"case": r.case, "quantity": r.quantity, "value": r.value, "role": r.role, "baseline": r.baseline,
-                  "residual": r.value - r.baseline, "sem": r.sem, "s_num": r.s_num, "s_layout": r.s_layout,
+        "rows": [{"case": r.case, "quantity": r.quantity, "value": r.value, "role": r.role,
+                  "baseline": _f(r.baseline), "residual": _f(r.value - r.baseline), "sem": r.sem, "s_num": r.s_num, "s_layout": r.s_layout,
                   "baseline_layouts": r.layouts, "source": r.source} for r in d.rows],
         "test_rows": len(test), "not_modelled": d.not_modelled, "notes": d.notes, "settings": d.settings,
     }
@@ -89,6 +89,10 @@ def to_markdown(d) -> str:
               "|---|---|---|---|---|---|---|---|---|"]
     for r in j["rows"]:
         sem = "-" if r["sem"] is None else f"{r['sem']:.3g}"
+        if r["role"] != "test":
+            lines.append(f"| {r['case']} | {r['quantity']} | {r['value']:.4g} | - | - | {sem} | - | - | "
+                         f"calibration target (not rerun, not tested) |")
+            continue
         lines.append(f"| {r['case']} | {r['quantity']} | {r['value']:.4g} | {r['baseline']:.4g} | "
                      f"{r['residual']:+.4g} | {sem} | {r['s_num']:.3g} | {r['s_layout']:.3g} | {r['role']} |")
     lines += ["", "## Candidates (out-of-sample score; family-wise p by bootstrap under the null)", "",

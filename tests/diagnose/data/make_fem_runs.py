@@ -72,6 +72,7 @@ def main(argv=None):
     for m, grid in SCREEN_GRID.items():
         jobs += [(c, m, float(grid[-1]), "grid", args.store) for c in CASES]
         jobs += [(c, m, HIDDEN[m], "hidden", args.store) for c in CASES]
+    for m, grid in SCREEN_GRID.items():
         jobs += [(c, m, float(v), "grid", args.store) for c in CASES for v in grid[:-1]]
     # a mechanism that leaves a case unchanged (e.g. the size effect on one grain size) is the baseline run
     from cases.mechanisms import extend

@@ -1,0 +1,82 @@
+"""Effects hidden in synthetic measured data made with the full extended FEM (stored runs).
+
+The data: for each case of tests/diagnose/data/fem_runs.json, the FEM's TRS with a mechanism at
+a value the pipeline never sees (``hidden``; not on the screening grid), plus measurement noise of
+REL_NOISE of the value (the standard error of 10 specimens at a 3 % coefficient of variation,
+3 / sqrt(10) ~ 1 %). The pipeline gets the baseline, the surrogates from the grid runs and the
+layouts' features; it must name the mechanism and cut the held-out error at least in half.
+Redrawing the noise reuses the stored runs, so many draws are cheap.
+"""
+
+import numpy as np
+import pytest
+from scipy.stats import binom
+
+from compare.diagnose import stats
+
+REL_NOISE = 0.01
+BOOT = 200
+#: test-own seeds (not used elsewhere)
+SEED = 190_421
+
+
+def _data(stored, truth, seed):
+    rng = np.random.default_rng(seed)
+    sigma = REL_NOISE * truth
+    return truth + sigma * rng.standard_normal(truth.size), sigma, rng
+
+
+def _diagnose(stored, y, sigma, rng, gain=True):
+    surr = stored.surrogates()
+    sel = stats.select(y, stored.b, sigma, surr, stored.features, rng, BOOT)
+    out = {"sel": sel}
+    if gain:
+        out["gain"] = stats.held_out_gain(y, stored.b, sigma, surr, stored.features, rng, BOOT)
+    return out
+
+
+def test_stored_runs_complete(stored):
+    assert not stored.errors, stored.errors
+    assert len(stored.cases) >= 5
+    assert set(stored.surrogates()) == set(stored.data["hidden"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mech", ["thermal_residual", "porous_halo", "size_dependent_interface",
+                                  "shear_weak_interface", "stiff_matrix", "tensile_face_grains", "clustered_grains"])
+def test_planted_mechanism_is_named_and_gain_halved(stored, mech):
+    truth = stored.hidden(mech)
+    assert truth is not None, f"no hidden runs of {mech}"
+    y, sigma, rng = _data(stored, truth, SEED + 10 * sorted(stored.data["hidden"]).index(mech))
+    r = _diagnose(stored, y, sigma, rng)
+    sel = r["sel"]
+    rb, re_, folds, _ = r["gain"]
+    assert sel.cause == mech, (sel.verdict, [(c.name, round(c.score, 3), c.p_value) for c in sel.candidates])
+    assert re_ <= 0.5 * rb, (rb, re_, folds)
+
+
+def test_noise_only_names_nothing(stored):
+    y, sigma, rng = _data(stored, stored.b, SEED + 1)
+    sel = _diagnose(stored, y, sigma, rng, gain=False)["sel"]
+    assert sel.cause is None and sel.kind in ("none", "outside"), sel.verdict
+
+
+def test_effect_outside_the_catalogue(stored):
+    truth = stored.outside()
+    y, sigma, rng = _data(stored, truth, SEED + 2)
+    sel = _diagnose(stored, y, sigma, rng, gain=False)["sel"]
+    assert sel.discrepancy
+    assert sel.kind == "outside" and sel.cause is None, sel.verdict
+
+
+@pytest.mark.slow
+def test_false_positive_rate_over_noise_seeds(stored):
+    """Noise-only data sets over many seeds: the share that names a cause stays at the promised level."""
+    draws, boot = 100, 100
+    named = 0
+    for k in range(draws):
+        y, sigma, rng = _data(stored, stored.b, SEED + 1000 + k)
+        sel = stats.select(y, stored.b, sigma, stored.surrogates(), stored.features, rng, boot)
+        named += sel.cause is not None
+    # one-sided binomial bound: with a true rate ALPHA, more than this many in 100 happens with p < 0.001
+    assert named <= binom.ppf(0.999, draws, stats.ALPHA), named
