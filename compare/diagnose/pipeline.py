@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from cases import CasesError, get_layout
-from cases.mechanisms import GRAIN_KEYS, MECHANISMS, extend
+from cases.mechanisms import MECHANISMS, extend
 from cases.measured import Measurement
 from cases.spec import format_spec, parse_spec
 
@@ -142,12 +142,6 @@ def _no_op(layout, mech, theta, solver, params, resolution) -> bool:
             and lv.fixture_compliance_factor == 0.0)
 
 
-def _dem_honours(layout, mech, theta, params, resolution) -> bool:
-    """The DEM hook covers the global levers only (see docs/mechanisms.md): no per-grain factors."""
-    ext = extend(layout, mech, theta, base_constants("dem", params, resolution))
-    return not any(k in g.props for g in ext.layout.grains for k in GRAIN_KEYS)
-
-
 def _nodes(m: str, screen: str) -> np.ndarray:
     if screen == "all":
         return theta_nodes(m)
@@ -262,9 +256,6 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                 lay = get_layout(r.case)
                 if _no_op(lay, m, float(v), solver, params, resolution):
                     continue
-                if solver == "dem" and not _dem_honours(lay, m, float(v), params, resolution):
-                    raise DiagnoseError(f"mechanism {m!r} sets per-grain interface factors, which the DEM does not "
-                                        "honour yet (docs/mechanisms.md); leave it out with --mechanisms")
                 jobs.append((r.case, m, float(v), solver, r.test, resolution, str(store), r.field))
                 where.append(("scr", m, float(v), k))
                 scr.append(len(jobs) - 1)
@@ -278,7 +269,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
 
     k_matrix = None
     fine = {}
-    screen = {}
+    screened = {}
     per_layout: dict[int, list[float]] = {}
     for w, (val, comp) in zip(where, values):
         if isinstance(w, int):
@@ -286,7 +277,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         elif w[0] == "fine":
             fine[w[1]] = val
         elif w[0] == "scr":
-            screen[(w[1], w[2], w[3])] = (val, comp)
+            screened[(w[1], w[2], w[3])] = (val, comp)
         else:
             k_matrix = val
     for k, r in enumerate(rows):
@@ -310,8 +301,8 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         rel = np.zeros((nodes.size, len(idx)))
         for a, v in enumerate(nodes):
             for c, k in enumerate(idx):
-                if (m, float(v), k) in screen:
-                    val, comp = screen[(m, float(v), k)]
+                if (m, float(v), k) in screened:
+                    val, comp = screened[(m, float(v), k)]
                     if comp and rows[k].field == "stiffness_n_per_mm":
                         val = 1.0 / (1.0 / val + comp / k_matrix)
                     rel[a, c] = val / rows[k].layouts[0] - 1.0

@@ -28,7 +28,8 @@ def to_dict(d) -> dict:
         "discrepancy": bool(sel.discrepancy), "chi2": sel.chi2, "p_discrepancy": sel.p_discrepancy,
         "cause": sel.cause, "verdict": sel.verdict, "verdict_kind": sel.kind, "ambiguous_with": sel.ambiguous_with,
         "candidates": cands,
-        "catch_all": {"name": sel.catch_all.name, "score": _f(sel.catch_all.score), "p_value": sel.catch_all.p_value},
+        "catch_all": {"name": sel.catch_all.name, "score": _f(sel.catch_all.score),
+                      "p_value": _f(sel.catch_all.p_value)},
         "chi2_after": _f(sel.chi2_after), "p_after": _f(sel.p_after),
         "rmse_baseline": d.gain["rmse_baseline"], "rmse_extended": d.gain["rmse_extended"],
         "gain": d.gain, "rerun": d.rerun,
@@ -78,6 +79,10 @@ def _plot_png(d) -> str:
     return base64.b64encode(buf.getvalue()).decode()
 
 
+def _num(x, spec):
+    return "-" if x is None else format(x, spec)
+
+
 def to_markdown(d) -> str:
     j = to_dict(d)
     lines = [f"# Diagnosis ({d.solver}, {d.resolution})", "", f"**Verdict:** {j['verdict']}", "",
@@ -103,8 +108,8 @@ def to_markdown(d) -> str:
         lines.append(f"| {c['name']} | {c['score']:.3f} | {c['p_value']:.3g} | {c['p_single']:.3g} | "
                      f"{c['p_bh']:.3g} | {f['theta']:.4g} | {f['lower']:.4g} .. {f['upper']:.4g} | {c['chi2_fit']:.3g} |")
     ca = j["catch_all"]
-    lines += [f"| catch-all (ridge in the layout features) | {ca['score'] if ca['score'] is None else round(ca['score'], 3)}"
-              f" | {ca['p_value']:.3g} | | | | | |", ""]
+    lines += [f"| catch-all (ridge in the layout features) | {_num(ca['score'], '.3f')} | {_num(ca['p_value'], '.3g')} "
+              "| | | | | |", ""]
     if j["rerun"]:
         rr = j["rerun"]
         lines += [f"Full rerun of {rr['mechanism']} at theta = {rr['theta']:.4g}: in-sample RMSE "

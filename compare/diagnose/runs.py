@@ -70,13 +70,6 @@ def run_extension(layout: Layout, mechanism: str | None, theta, solver: str, tes
         rec, _ = model_run(layout, solver, test, resolution, params, store)
         return rec, None
     ext = extend(layout, mechanism, theta, base_constants(solver, params, resolution))
-    if solver == "dem":
-        from cases.mechanisms import GRAIN_KEYS
-
-        if any(k in g.props for g in ext.layout.grains for k in GRAIN_KEYS):
-            from dem.mechanisms import check_honoured
-
-            check_honoured()
     rec, _ = model_run(ext.layout, solver, test, resolution, extended_params(solver, params, ext, resolution),
                        store)
     return rec, ext

@@ -107,7 +107,10 @@ def catch_all_loo(y, b, sigma, features, alpha=RIDGE_ALPHA):
     h, sw = catch_all_hat(b, sigma, features, alpha)
     u = sw * (y - b) / b  # (..., N)
     e = u - u @ h.T
-    e_loo = e / (1.0 - np.diag(h))
+    lev = 1.0 - np.diag(h)
+    if np.any(lev < 1e-9):  # a row the fit reproduces whatever its value (too few rows): no LOO score
+        return np.full(np.shape(y), np.nan)
+    e_loo = e / lev
     # back from the whitened relative residual to (y - pred) / sigma: q = u / sqrt(w), y - pred = b q
     return (e_loo / sw * b / sigma) ** 2
 
@@ -184,8 +187,9 @@ def select(y, b, sigma, surrogates: dict, features, rng, bootstrap=BOOTSTRAP, al
         _, pbh, _, _ = multipletests([c.p_single for c in cands], method="fdr_bh")
         for c, p in zip(cands, pbh):
             c.p_bh = float(p)
-    ca = Candidate(CATCH_ALL, float(obs_ca) if obs_ca is not None else float("nan"),
-                   float((1 + np.sum(boot_ca >= obs_ca)) / (bootstrap + 1)) if obs_ca is not None else 1.0,
+    ca_ok = obs_ca is not None and np.isfinite(obs_ca)
+    ca = Candidate(CATCH_ALL, float(obs_ca) if ca_ok else float("nan"),
+                   float((1 + np.sum(boot_ca >= obs_ca)) / (bootstrap + 1)) if ca_ok else float("nan"),
                    float("nan"))
     return _verdict(chi2, p_disc, cands, ca, n, alpha)
 

@@ -9,6 +9,7 @@ import numpy as np
 from ..bonds import MODE_NAMES
 from ..engine import Simulation
 from ..model import build_model
+from ..mechanisms import family_kind, grain_factor_families
 from ..params import FAMILIES, family_table
 
 MM = 1e-3
@@ -21,7 +22,9 @@ def make_simulation(layout, level_params: dict, resolution: str, seed: int, grai
     kw = {"timestep": timestep, "inertia_scale": inertia_scale}
     if alpha is not None:
         kw["alpha"] = alpha
-    sim = Simulation(model, family_table(level_params),
+    # per-grain interface factors of a model extension (cases.mechanisms): extra boundary families
+    table = grain_factor_families(model, family_table(level_params), layout)
+    sim = Simulation(model, table,
                      (level_params["matrix"]["density_kg_m3"], level_params["diamond"]["density_kg_m3"]), **kw)
     return sim
 
@@ -51,7 +54,7 @@ def broken_bond_table(sim) -> list[dict]:
         p = x0[i] + d * (sim.r[i] / (sim.r[i] + sim.r[j]))
         out.append({"x_mm": float(p[0] / MM), "y_mm": float(p[1] / MM),
                     "x_at_break_mm": float(sim.brk_xy[b, 0] / MM), "y_at_break_mm": float(sim.brk_xy[b, 1] / MM),
-                    "time_s": float(sim.brk_step[b] * sim.dt), "family": FAMILIES[int(sim.bfam[b])],
+                    "time_s": float(sim.brk_step[b] * sim.dt), "family": FAMILIES[int(family_kind(sim.bfam[b]))],
                     "mode": MODE_NAMES.get(int(sim.brk_mode[b]), "unknown")})
     return out
 
@@ -85,7 +88,7 @@ def crack_path_mm(broken: list[dict], x_window_mm: tuple[float, float], bin_mm: 
 def debonded_grains(sim, fraction: float = 0.5) -> list[int]:
     """Grains (layout indices) whose broken boundary bonds are at least ``fraction`` of their boundary bonds."""
     grain = sim.model.grain
-    bnd = np.nonzero(sim.bfam == 2)[0]
+    bnd = np.nonzero(family_kind(sim.bfam) == 2)[0]
     if len(bnd) == 0:
         return []
     gi = np.where(grain[sim.bi[bnd]] >= 0, grain[sim.bi[bnd]], grain[sim.bj[bnd]])

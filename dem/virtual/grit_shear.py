@@ -140,7 +140,7 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
     # too). The set is fixed at the start: a disc switched into the list while already overlapping the face
     # would get its whole overlap force at once and create energy (measured: DemInstabilityError).
     sim.restrict_wall(k, near)
-    bnd = np.nonzero(sim.bfam == 2)[0]
+    bnd = np.nonzero(sim.bfam >= 2)[0]  # boundary bonds, per-grain families too (dem.mechanisms)
     cb0 = sim.cb_ok[bnd].copy()
     travel, force = [0.0], [0.0]
     peak = 0.0

@@ -133,3 +133,33 @@ def test_props_round_trip_and_keys():
     assert out.grains[0].props == {"itf_normal_factor": 0.5}
     assert Layout.from_dict(out.to_dict()) == out
     assert set(GRAIN_KEYS) >= set(g.props)
+
+
+def test_dem_hook_adds_boundary_families(fem_p):
+    """dem.mechanisms: per-grain factors become extra boundary families with scaled strengths."""
+    from cases import Specimen
+    from cases import generators as G
+    from dem.mechanisms import family_kind, grain_factor_families
+    from dem.model import build_model
+    from dem.params import TABLE_COLUMNS, family_table
+
+    level = solver_params("dem")["levels"]["coarse"]
+    sp = Specimen(length_mm=6.0, height_mm=3.0, span_mm=5.0, pin_radius_mm=0.5)
+    lay = G.mixed({550.0: 2, 270.0: 2}, seed=5, specimen=sp)
+    ext = extend(lay, "size_dependent_interface", 1.0, dem_base(level))
+    model = build_model(ext.layout, "coarse", 0)
+    bfam0 = model.bfam.copy()
+    table0 = family_table(level)
+    table = grain_factor_families(model, table0, ext.layout)
+    assert np.array_equal(family_kind(model.bfam), bfam0)  # every bond keeps its kind
+    assert table.shape[0] > 3 and np.array_equal(table[:3], table0)
+    ts, ss = TABLE_COLUMNS.index("pb_tensile_pa"), TABLE_COLUMNS.index("pb_shear_pa")
+    for b in np.flatnonzero(model.bfam >= 3):
+        g = max(model.grain[model.bi[b]], model.grain[model.bj[b]])
+        f = (lay.grains[g].size_um / 550.0) ** -1.0
+        assert table[model.bfam[b], ts] == pytest.approx(f * table0[2, ts])
+        assert table[model.bfam[b], ss] == pytest.approx(f * table0[2, ss])
+        assert np.array_equal(np.delete(table[model.bfam[b]], [ts, ss, 8, 9]), np.delete(table0[2], [ts, ss, 8, 9]))
+    # the baseline layout: nothing changes
+    m0 = build_model(lay, "coarse", 0)
+    assert grain_factor_families(m0, table0, lay) is table0 and np.array_equal(m0.bfam, bfam0)
