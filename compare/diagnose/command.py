@@ -30,6 +30,8 @@ def add_parser(sub) -> None:
                    help="layouts per random/mix recipe for the layout spread (default 2)")
     p.add_argument("--refine-cases", type=int, default=1, metavar="K",
                    help="cases rerun one resolution finer for the numerical uncertainty (default 1; 0: none)")
+    p.add_argument("--numerical-rel", type=float, metavar="X",
+                   help="relative numerical uncertainty measured elsewhere (replaces --refine-cases)")
     p.add_argument("--assumed-cv", type=float, metavar="CV",
                    help="specimen coefficient of variation for rows that report no std (sem = CV value / sqrt n)")
     p.add_argument("--screen", choices=("all", "far"), default="all",
@@ -62,7 +64,8 @@ def cmd_diagnose(args) -> int:
     store = Path(args.store) if args.store else out / "runs"
     d = diagnose(rows, solver=args.solver, resolution=args.resolution, store=store, mechanisms=mechs,
                  layout_seeds=args.layout_seeds, refine_cases=args.refine_cases, assumed_cv=args.assumed_cv,
-                 scheduler=args.scheduler, workers=args.workers, bootstrap=args.bootstrap, seed=args.seed, screen=args.screen,
+                 scheduler=args.scheduler, workers=args.workers, bootstrap=args.bootstrap, seed=args.seed,
+                 screen=args.screen, numerical_rel=args.numerical_rel,
                  progress=not args.quiet)
     j = write(d, out)
     if args.json:

@@ -6,7 +6,8 @@ Steps (docs/diagnosis.md):
    targets of the solver's parameter file are reported but kept out of the test (they agree by
    construction); the rest are listed as not modelled.
 2. the baseline on every case, at ``layout_seeds`` layouts of the case's recipe (the lab's grain
-   placement is unknown): the mean is the prediction, the standard deviation the layout spread;
+   placement is unknown; a grit case: its six orientations): the mean is the prediction, its
+   uncertainty std / sqrt(K) (plus std / sqrt(n) where the row reports no std);
    the numerical uncertainty from a rerun of ``refine_cases`` cases one resolution finer.
 3. screening: every mechanism at its grid (:data:`compare.diagnose.screen.SCREEN_GRID`) on
    every case, a surrogate per mechanism.
@@ -43,8 +44,8 @@ MODELLED = {"trs_mpa": ("bend", "trs_mpa"), "stiffness_n_per_mm": ("bend", "stif
 #: the parameter files' calibration targets as measured rows (case, quantity)
 CALIBRATION_ROWS = {
     "fem": {("matrix", "e_gpa"), ("matrix", "trs_mpa"), ("grit-h230", "critical_force_n")},
-    "dem": {("matrix", "e_gpa"), ("matrix", "trs_mpa"), ("matrix", "ucs_mpa"), ("grit-h230", "critical_force_n"),
-            ("grit-h280", "critical_force_n")},
+    # dem/params/default.json: fit_ucs false, grit H = 280 um a verification (dem/calibrate.py)
+    "dem": {("matrix", "e_gpa"), ("matrix", "trs_mpa"), ("grit-h230", "critical_force_n")},
 }
 FINER = {"coarse": "default", "default": "fine"}
 
@@ -59,6 +60,8 @@ class Row:
     test: str
     field: str
     role: str = "test"  # "test" or "calibration"
+    n: int | None = None
+    reported_std: float | None = None
     baseline: float = float("nan")
     s_layout: float = 0.0
     s_num: float = 0.0
@@ -73,6 +76,14 @@ def _seeded_specs(case: str, k: int) -> list[str]:
         p = parse_spec(spec)
     except CasesError:
         return [case]
+    if p.kind == "grit" and k > 1:
+        # a grit test's unknown layout is its orientation: the set the calibration averages over
+        from cases.generators import GRIT_ANGLES_DEG
+
+        base = {q: v for q, v in p.params.items() if q != "angle_deg"}
+        first = float(p.params.get("angle_deg", 0.0))
+        return [case] + [format_spec(type(p)("grit", {**base, "angle_deg": float(a)})) for a in GRIT_ANGLES_DEG
+                         if abs(float(a) - first) > 1e-9]
     if p.kind not in ("random", "mix"):
         return [case]
     seed = int(p.params.get("seed", 0))
@@ -190,14 +201,15 @@ def prepare_rows(measured: list[Measurement], solver: str, assumed_cv: float | N
         if sem is None and assumed_cv is not None:
             sem = assumed_cv * abs(m.value) / math.sqrt(m.n or 1)
         role = "calibration" if (m.case, m.quantity) in CALIBRATION_ROWS.get(solver, set()) else "test"
-        rows.append(Row(m.case, m.quantity, m.value, sem, m.source, test, fld, role))
+        rows.append(Row(m.case, m.quantity, m.value, sem, m.source, test, fld, role, n=m.n, reported_std=m.std))
     return rows, skipped
 
 
 def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str = "coarse", store: str | Path = ".",
              mechanisms: list[str] | None = None, layout_seeds: int = 2, refine_cases: int = 1,
              assumed_cv: float | None = None, scheduler: str | None = None, workers: int | None = None,
-             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "all") -> Diagnosis:
+             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "all",
+             numerical_rel: float | None = None) -> Diagnosis:
     """The whole diagnosis of measured rows (see the module docstring); ``screen``: "all" runs every value of
     the screening grid, "far" only its far end (a linear surrogate, half the screening runs)."""
     if screen not in ("all", "far"):
@@ -212,6 +224,10 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         raise DiagnoseError(f"layout_seeds = {layout_seeds!r}: allowed an integer >= 1")
     if isinstance(refine_cases, bool) or not isinstance(refine_cases, int) or refine_cases < 0:
         raise DiagnoseError(f"refine_cases = {refine_cases!r}: allowed an integer >= 0")
+    if numerical_rel is not None and not (0 <= numerical_rel < 1):
+        raise DiagnoseError(f"numerical_rel = {numerical_rel!r}: allowed a number in [0, 1)")
+    if numerical_rel is not None:
+        refine_cases = 0
     if assumed_cv is not None and not (0 < assumed_cv < 1):
         raise DiagnoseError(f"assumed_cv = {assumed_cv!r}: allowed a number in (0, 1)")
     rows, skipped = prepare_rows(measured, solver, assumed_cv)
@@ -284,9 +300,19 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         if r.role != "test":
             continue
         r.layouts = per_layout[k]
-        r.baseline = float(per_layout[k][0])  # the named layout; the others give the spread
-        r.s_layout = float(np.std(per_layout[k], ddof=1)) if len(per_layout[k]) > 1 else 0.0
+        # the prediction of a mean over the lab's specimens (layouts unknown) is the ensemble mean; its
+        # Monte-Carlo error std / sqrt(K); where the row reports no std, the lab mean's own layout scatter
+        # std / sqrt(n) is added (the only handle on it)
+        kk = len(per_layout[k])
+        r.baseline = float(np.mean(per_layout[k]))
+        if kk > 1:
+            sd = float(np.std(per_layout[k], ddof=1))
+            own = sd**2 / (r.n or 1) if r.reported_std is None else 0.0
+            r.s_layout = math.sqrt(sd**2 / kk + own)
     rel_num = max((abs(fine[k] - rows[k].layouts[0]) / abs(rows[k].layouts[0]) for k in fine), default=0.0)
+    if numerical_rel is not None:
+        rel_num = numerical_rel
+        notes.append(f"numerical uncertainty: {100 * rel_num:.2g} % of each value, as given (--numerical-rel)")
     for r in test_rows:
         r.s_num = rel_num * abs(r.baseline)
     if refine:
@@ -305,7 +331,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                     val, comp = screened[(m, float(v), k)]
                     if comp and rows[k].field == "stiffness_n_per_mm":
                         val = 1.0 / (1.0 / val + comp / k_matrix)
-                    rel[a, c] = val / rows[k].layouts[0] - 1.0
+                    rel[a, c] = val / rows[k].layouts[0] - 1.0  # the effect on the first layout
         surrogates[m] = Surrogate(m, nodes, rel)
     y = np.array([rows[k].value for k in idx])
     b = np.array([rows[k].baseline for k in idx])
@@ -340,7 +366,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                  "rmse_in_sample_rerun": float(np.sqrt(np.mean((y - full) ** 2))),
                  "surrogate_error_max_rel": float(np.max(np.abs(full / c.pred - 1.0)))}
     settings = {"mechanisms": mechanisms, "layout_seeds": layout_seeds, "refine_cases": refine_cases,
-                "assumed_cv": assumed_cv, "screen": screen, "bootstrap": bootstrap, "alpha": stats.ALPHA, "seed": seed,
+                "assumed_cv": assumed_cv, "numerical_rel": numerical_rel, "screen": screen, "bootstrap": bootstrap, "alpha": stats.ALPHA, "seed": seed,
                 "store": str(store), "features": list(FEATURES),
                 "screen_grid": {m: _nodes(m, screen).tolist() for m in mechanisms}}
     return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings)

@@ -41,6 +41,11 @@ class Stored:
     def hidden(self, mech):
         return self.vector(mech, self.data["hidden"][mech], "hidden")
 
+    def jitter_rel(self):
+        """RMS relative TRS change of a physically negligible perturbation (the runs' numerical noise)."""
+        v = self.vector("thermal_residual", self.data["jitter_misfit"], "jitter")
+        return None if v is None else float(np.sqrt(np.mean((v / self.b - 1.0) ** 2)))
+
     def outside(self):
         return self.vector(None, None, "outside")
 

@@ -33,7 +33,6 @@ SPECIMEN = Specimen(length_mm=15.0, height_mm=3.0, span_mm=12.5, pin_radius_mm=1
 CASES = {
     "r25-550": lambda: G.random(conc_pct=25, size_um=550, seed=9101, specimen=SPECIMEN, name="r25-550"),
     "r50-550": lambda: G.random(conc_pct=50, size_um=550, seed=9102, specimen=SPECIMEN, name="r50-550"),
-    "r25-380": lambda: G.random(conc_pct=25, size_um=380, seed=9103, specimen=SPECIMEN, name="r25-380"),
     "mix-550-270": lambda: G.mixed({550.0: 3, 270.0: 12}, seed=9104, specimen=SPECIMEN, name="mix-550-270"),
     "row-face": lambda: G.rows(n_rows=1, count=5, size_um=550, edge_mm=0.4, specimen=SPECIMEN, name="row-face"),
 }
@@ -42,6 +41,7 @@ HIDDEN = {"thermal_residual": 0.0095, "porous_halo": 0.45, "size_dependent_inter
           "shear_weak_interface": 0.3, "stiff_matrix": 5.0, "tensile_face_grains": 0.2,
           "clustered_grains": 0.2}
 OUTSIDE_FT_FACTOR = 0.9
+JITTER_MISFIT = 1e-5
 OUT = Path(__file__).with_name("fem_runs.json")
 
 
@@ -69,6 +69,9 @@ def main(argv=None):
     # in the order they are needed, so that an interrupted make leaves the most useful set
     jobs = [(c, None, None, "baseline", args.store) for c in CASES]
     jobs += [(c, None, None, "outside", args.store) for c in CASES]
+    # numerical jitter: a physically negligible change (clamping 0.13 MPa on a 631 MPa interface) whose TRS
+    # change shows the run-to-run noise of the load-step control
+    jobs += [(c, "thermal_residual", JITTER_MISFIT, "jitter", args.store) for c in CASES]
     for m, grid in SCREEN_GRID.items():
         jobs += [(c, m, float(grid[-1]), "grid", args.store) for c in CASES]
         jobs += [(c, m, HIDDEN[m], "hidden", args.store) for c in CASES]
@@ -102,7 +105,8 @@ def main(argv=None):
                                "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                                "solver": "fem", "resolution": "coarse", "test": "bend",
                                "outside_effect": f"matrix.ft_mpa x {OUTSIDE_FT_FACTOR}"},
-                "cases": {k: f().to_dict() for k, f in CASES.items()}, "hidden": HIDDEN, "runs": rows}
+                "cases": {k: f().to_dict() for k, f in CASES.items()}, "hidden": HIDDEN, "jitter_misfit": JITTER_MISFIT,
+                "runs": rows}
         atomic_write_text(OUT, json.dumps(data, indent=1))
 
     todo = [j for kind, j in keep if kind == "run"]
