@@ -4,7 +4,8 @@ Per case and mechanism the extended model is run at the null value (the baseline
 values of :data:`SCREEN_GRID`; a monotone piecewise-cubic interpolant (scipy's PCHIP, Fritsch &
 Carlson 1980) through the relative effects y(theta) / y(null) - 1 is the surrogate the selection
 fits. The fit is confined to the span of the grid (null to the far grid value); the chosen cause is
-then rerun with the full model at its fitted value (see :mod:`compare.diagnose.pipeline`).
+then rerun with the full model at its fitted value (see :mod:`compare.diagnose.pipeline`). The
+surrogate's own uncertainty (:attr:`Surrogate.error`) enters that mechanism's sigma.
 """
 
 from __future__ import annotations
@@ -46,6 +47,17 @@ class Surrogate:
         self._f = PchipInterpolator(self.nodes, self.rel, axis=0, extrapolate=False)
         self.grid = np.linspace(self.nodes[0], self.nodes[-1], FIT_POINTS)
         self.on_grid = self._f(self.grid)  # (FIT_POINTS, n_cases)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Relative standard uncertainty of the surrogate per case: the largest leave-one-node-out error
+        (each interior node against the straight line between its neighbours); zero with two nodes."""
+        err = np.zeros(self.rel.shape[1])
+        for k in range(1, self.nodes.size - 1):
+            t = (self.nodes[k] - self.nodes[k - 1]) / (self.nodes[k + 1] - self.nodes[k - 1])
+            line = (1 - t) * self.rel[k - 1] + t * self.rel[k + 1]
+            err = np.maximum(err, np.abs(self.rel[k] - line))
+        return err
 
     def __call__(self, theta) -> np.ndarray:
         t = np.clip(np.asarray(theta, float), self.nodes[0], self.nodes[-1])

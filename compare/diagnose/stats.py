@@ -15,7 +15,8 @@ fraction of the null's misfit the mechanism removes out of sample,
 
 The catch-all is a ridge regression of the relative residual (y - b) / b on the layout's
 features (standardised, with an unpenalised intercept), weighted by (b / sigma)^2, with the same
-LOO (exact, from the hat matrix).
+LOO (exact, from the hat matrix). A mechanism's rows are weighted by sigma combined with its
+surrogate's uncertainty (:func:`mechanism_sigma`), its null's misfit too.
 
 False positives over the whole catalogue: the statistic of every mechanism is recomputed on B
 parametric-bootstrap replicates y* = b + sigma eps under the null; the family-wise p-value of
@@ -150,10 +151,21 @@ class Selection:
     p_after: float = float("nan")
 
 
-def _scores(y, b, sigma, grids, features):
-    """score per mechanism (dict) and for the catch-all; y may carry leading replicate axes."""
-    cv0 = np.sum(((np.asarray(y) - b) / sigma) ** 2, axis=-1)
-    out = {m: 1.0 - loo_misfit(y, b, sigma, g).sum(axis=-1) / cv0 for m, g in grids.items()}
+def mechanism_sigma(b, sigma, surrogate):
+    """sigma of the rows for one mechanism: the rows' own and its surrogate's, sqrt(sigma^2 + (b e)^2)."""
+    return np.sqrt(sigma**2 + (b * surrogate.error) ** 2)
+
+
+def _scores(y, b, sigma, surrogates, features):
+    """score per mechanism (dict) and for the catch-all; y may carry leading replicate axes. Each
+    mechanism's misfits, its null's included, are weighted by its own sigma (mechanism_sigma)."""
+    y = np.asarray(y)
+    out = {}
+    for m, s in surrogates.items():
+        sm = mechanism_sigma(b, sigma, s)
+        cv0 = np.sum(((y - b) / sm) ** 2, axis=-1)
+        out[m] = 1.0 - loo_misfit(y, b, sm, s.on_grid).sum(axis=-1) / cv0
+    cv0 = np.sum(((y - b) / sigma) ** 2, axis=-1)
     ca = 1.0 - catch_all_loo(y, b, sigma, features).sum(axis=-1) / cv0 if features is not None else None
     return out, ca
 
@@ -163,19 +175,19 @@ def select(y, b, sigma, surrogates: dict, features, rng, bootstrap=BOOTSTRAP, al
     y, b, sigma = (np.asarray(a, float) for a in (y, b, sigma))
     n = y.size
     chi2, p_disc = discrepancy_test(y, b, sigma)
-    grids = {m: s.on_grid for m, s in surrogates.items()}
-    obs, obs_ca = _scores(y, b, sigma, grids, features)
+    obs, obs_ca = _scores(y, b, sigma, surrogates, features)
     ystar = b + sigma * rng.standard_normal((bootstrap, n))
-    boot, boot_ca = _scores(ystar, b, sigma, grids, features)
-    names = list(grids)
+    boot, boot_ca = _scores(ystar, b, sigma, surrogates, features)
+    names = list(surrogates)
     bm = np.column_stack([boot[m] for m in names]) if names else np.zeros((bootstrap, 0))
     bmax = bm.max(axis=1) if names else np.zeros(bootstrap)
     cands = []
     for k, m in enumerate(names):
         s = surrogates[m]
-        g = int(fit_grid(y, b, sigma, s.on_grid))
+        sm = mechanism_sigma(b, sigma, s)
+        g = int(fit_grid(y, b, sm, s.on_grid))
         pred = b * (1.0 + s.on_grid[g])
-        prof = misfit_table(y, b, sigma, s.on_grid).sum(axis=-1)
+        prof = misfit_table(y, b, sm, s.on_grid).sum(axis=-1)
         inside = s.grid[prof <= prof[g] + 1.0]  # profile chi2 + 1: one standard error (one parameter)
         fitted = {"theta": float(s.grid[g]), "lower": float(inside.min()), "upper": float(inside.max()),
                   "grid_span": [float(s.grid[0]), float(s.grid[-1])],
@@ -252,7 +264,8 @@ def held_out_gain(y, b, sigma, surrogates, features, rng, bootstrap=BOOTSTRAP, a
         chosen = sel.cause
         if chosen is not None:
             s = surrogates[chosen]
-            g = int(fit_grid(y[keep], b[keep], sigma[keep], s.on_grid[:, keep]))
+            sm = mechanism_sigma(b, sigma, s)
+            g = int(fit_grid(y[keep], b[keep], sm[keep], s.on_grid[:, keep]))
             pred[j] = b[j] * (1.0 + s.on_grid[g, j])
             folds.append({"held_out": j, "cause": chosen, "theta": float(s.grid[g]), "kind": sel.kind})
         else:

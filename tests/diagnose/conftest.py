@@ -43,7 +43,7 @@ class Stored:
 
     def jitter_rel(self):
         """RMS relative TRS change of a physically negligible perturbation (the runs' numerical noise)."""
-        v = self.vector("thermal_residual", self.data["jitter_misfit"], "jitter")
+        v = self.vector("thermal_residual", self.data.get("jitter_misfit", 1e-5), "jitter")
         return None if v is None else float(np.sqrt(np.mean((v / self.b - 1.0) ** 2)))
 
     def outside(self):

@@ -3,7 +3,8 @@
 The data: for each case of tests/diagnose/data/fem_runs.json, the FEM's TRS with a mechanism at
 a value the pipeline never sees (``hidden``; not on the screening grid), plus measurement noise of
 REL_NOISE of the value (the standard error of 10 specimens at a 3 % coefficient of variation,
-3 / sqrt(10) ~ 1 %). The pipeline gets the baseline, the surrogates from the grid runs and the
+3 / sqrt(10) ~ 1 %). The pipeline's sigma adds the runs' numerical noise, measured by the stored
+jitter runs (a physically negligible perturbation of every case). The pipeline gets the baseline, the surrogates from the grid runs and the
 layouts' features; it must name the mechanism and cut the held-out error at least in half.
 Redrawing the noise reuses the stored runs, so many draws are cheap.
 """
@@ -21,9 +22,12 @@ SEED = 190_421
 
 
 def _data(stored, truth, seed):
+    """Measured values with noise, and the total sigma the pipeline gets: the measurement's and the
+    runs' numerical noise (the stored jitter runs), as the CLI would from a refinement."""
     rng = np.random.default_rng(seed)
-    sigma = REL_NOISE * truth
-    return truth + sigma * rng.standard_normal(truth.size), sigma, rng
+    s_meas = REL_NOISE * truth
+    y = truth + s_meas * rng.standard_normal(truth.size)
+    return y, np.sqrt(s_meas**2 + (stored.jitter_rel() * stored.b) ** 2), rng
 
 
 def _diagnose(stored, y, sigma, rng, gain=True):
