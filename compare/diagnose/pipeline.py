@@ -366,7 +366,8 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                  "rmse_in_sample_rerun": float(np.sqrt(np.mean((y - full) ** 2))),
                  "surrogate_error_max_rel": float(np.max(np.abs(full / c.pred - 1.0)))}
     settings = {"mechanisms": mechanisms, "layout_seeds": layout_seeds, "refine_cases": refine_cases,
-                "assumed_cv": assumed_cv, "numerical_rel": numerical_rel, "screen": screen, "bootstrap": bootstrap, "alpha": stats.ALPHA, "seed": seed,
+                "assumed_cv": assumed_cv, "numerical_rel": numerical_rel, "screen": screen, "bootstrap": bootstrap,
+                "alpha": stats.ALPHA, "seed": seed,
                 "store": str(store), "features": list(FEATURES),
                 "screen_grid": {m: _nodes(m, screen).tolist() for m in mechanisms}}
     return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings)

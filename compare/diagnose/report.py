@@ -34,7 +34,8 @@ def to_dict(d) -> dict:
         "rmse_baseline": d.gain["rmse_baseline"], "rmse_extended": d.gain["rmse_extended"],
         "gain": d.gain, "rerun": d.rerun,
         "rows": [{"case": r.case, "quantity": r.quantity, "value": r.value, "role": r.role,
-                  "baseline": _f(r.baseline), "residual": _f(r.value - r.baseline), "sem": r.sem, "s_num": r.s_num, "s_layout": r.s_layout,
+                  "baseline": _f(r.baseline), "residual": _f(r.value - r.baseline), "sem": r.sem, "s_num": r.s_num,
+                  "s_layout": r.s_layout,
                   "baseline_layouts": r.layouts, "source": r.source} for r in d.rows],
         "test_rows": len(test), "not_modelled": d.not_modelled, "notes": d.notes, "settings": d.settings,
     }
@@ -106,7 +107,8 @@ def to_markdown(d) -> str:
     for c in j["candidates"]:
         f = c["fitted"]
         lines.append(f"| {c['name']} | {c['score']:.3f} | {c['p_value']:.3g} | {c['p_single']:.3g} | "
-                     f"{c['p_bh']:.3g} | {f['theta']:.4g} | {f['lower']:.4g} .. {f['upper']:.4g} | {c['chi2_fit']:.3g} |")
+                     f"{c['p_bh']:.3g} | {f['theta']:.4g} | {f['lower']:.4g} .. {f['upper']:.4g} | "
+                     f"{c['chi2_fit']:.3g} |")
     ca = j["catch_all"]
     lines += [f"| catch-all (ridge in the layout features) | {_num(ca['score'], '.3f')} | {_num(ca['p_value'], '.3g')} "
               "| | | | | |", ""]
@@ -116,7 +118,8 @@ def to_markdown(d) -> str:
                   f"{rr['rmse_in_sample_rerun']:.4g}; surrogate against rerun, largest relative difference "
                   f"{100 * rr['surrogate_error_max_rel']:.2g} %.", ""]
     if j["not_modelled"]:
-        lines += ["## Rows not modelled", ""] + [f"- {r['case']} {r['quantity']}: {r['why']}" for r in j["not_modelled"]]
+        lines += ["## Rows not modelled", ""]
+        lines += [f"- {r['case']} {r['quantity']}: {r['why']}" for r in j["not_modelled"]]
         lines.append("")
     if j["notes"]:
         lines += ["## Notes", ""] + [f"- {n}" for n in j["notes"]] + [""]

@@ -11,7 +11,8 @@ GRITS = ("grit:h_um=250,size_um=550", "grit:h_um=300,size_um=550")
 
 def _csv(tmp_path, rows):
     p = tmp_path / "measured.csv"
-    p.write_text("case,quantity,value,std,n,note\n" + "".join(f'"{c}",{q},{v},{s},{n},test\n' for c, q, v, s, n in rows))
+    p.write_text("case,quantity,value,std,n,note\n"
+                 + "".join(f'"{c}",{q},{v},{s},{n},test\n' for c, q, v, s, n in rows))
     return p
 
 

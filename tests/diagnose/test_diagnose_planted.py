@@ -4,9 +4,9 @@ The data: for each case of tests/diagnose/data/fem_runs.json, the FEM's TRS with
 a value the pipeline never sees (``hidden``; not on the screening grid), plus measurement noise of
 REL_NOISE of the value (the standard error of 10 specimens at a 3 % coefficient of variation,
 3 / sqrt(10) ~ 1 %). The pipeline's sigma adds the runs' numerical noise, measured by the stored
-jitter runs (a physically negligible perturbation of every case). The pipeline gets the baseline, the surrogates from the grid runs and the
-layouts' features; it must name the mechanism and cut the held-out error at least in half.
-Redrawing the noise reuses the stored runs, so many draws are cheap.
+jitter runs (a physically negligible perturbation of every case). The pipeline gets the baseline,
+the surrogates from the grid runs and the layouts' features; it must name the mechanism and cut
+the held-out error at least in half. Redrawing the noise reuses the stored runs, so many draws are cheap.
 """
 
 import numpy as np
