@@ -99,25 +99,35 @@ def cmd_measured(args) -> int:
 
 
 # --------------------------------------------------------------------- run
-def _set_dem_threads(threads) -> None:
-    """``--threads N``: the DEM's numba threads (dem.engine.threads_for reads DTRS_DEM_THREADS). Set before
-    dem is imported, so that the OpenMP wait policy follows (dem/__init__.py: two threads spin)."""
-    if threads is None:
-        return
-    if threads < 1:
-        raise ValueError(f"--threads = {threads}: allowed an integer >= 1")
-    cores = os.cpu_count() or 1
-    if threads > cores:
-        raise ValueError(f"--threads = {threads}: allowed 1 .. {cores} (the cores of this machine)")
-    if "dem" in sys.modules and threads > 1 and os.environ.get("OMP_WAIT_POLICY", "").upper() != "ACTIVE":
-        print("dtrs: dem was imported before --threads was read; its threads will sleep between parallel "
-              "regions (slower)", file=sys.stderr)
-    os.environ["DTRS_DEM_THREADS"] = str(threads)
+def _solver_options(command: str, args, chosen) -> dict:
+    """The keyword arguments the chosen solvers make of their own options of ``command`` (each solver
+    declares and checks its own: compare.solvers); an option of a solver not chosen is refused."""
+    from .solvers import solver_api
+
+    for name, actions in args.solver_actions.items():
+        given = [a.option_strings[0] for a in actions if getattr(args, a.dest) != a.default]
+        if name not in chosen and given:
+            raise ValueError(f"{' / '.join(given)}: {name.upper()} options; solver = "
+                             f"{', '.join(map(repr, chosen))} does not take them (allowed with {name!r})")
+    options = {}
+    for name in chosen:
+        options.update(solver_api(name).cli_options(command, args))
+    return options
+
+
+def _add_solver_options(command: str, parser: argparse.ArgumentParser) -> None:
+    """Each solver's own options of ``command``, declared by the solver, in a group of their own."""
+    from .solvers import SOLVERS, solver_api
+
+    actions = {name: solver_api(name).add_cli_options(command, parser.add_argument_group(f"{name} options"))
+               for name in SOLVERS}
+    parser.set_defaults(solver_actions=actions)
 
 
 def cmd_run(args) -> int:
-    _set_dem_threads(getattr(args, "threads", None))
     from .runner import run_case
+
+    _solver_options("run", args, [args.solver])
 
     out = args.out
     rec, reused = run_case(args.case, args.solver, test=args.test, resolution=args.resolution, seed=args.seed,
@@ -158,21 +168,12 @@ def cmd_sweep(args) -> int:
     return 1 if any(it.status == "failed" for it in items) else 0
 
 
-#: DEM packings of ``dtrs compare`` by level: the matrix bar's TRS scatters by +-27 % between packings at
-#: coarse and +-26 % at default (its modulus by 1.9 %; docs/dem.md, Results per level), so both run three, as
-#: their calibrations do; fine one (a fine bend takes about an hour on two threads)
-COMPARE_PACKINGS = {"coarse": 3, "default": 3}
-
-
 def cmd_compare(args) -> int:
     from .crosscheck import crosscheck, format_crosscheck
 
     solvers = tuple(args.solver or ("dem", "fem"))
-    packings = args.packings if args.packings is not None else COMPARE_PACKINGS.get(args.resolution, 1)
-    if packings < 1:
-        raise ValueError(f"--packings = {packings}: allowed an integer >= 1")
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
-                   workers=args.workers, progress=not args.quiet, seeds=tuple(range(packings)))
+                   workers=args.workers, progress=not args.quiet, **_solver_options("compare", args, solvers))
     g = None
     if args.grit:
         from .grit import grit_check
@@ -208,21 +209,10 @@ def cmd_grit(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from .runner import solver_api
+    from .solvers import solver_api
 
-    api = solver_api(args.solver)
-    extra = {}
-    if args.solver == "dem":
-        extra = {"start_from": args.start_from, "cache": not args.no_cache,
-                 "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs,
-                 "packings": args.packings, "workers": args.workers, "scheduler": args.scheduler}
-    elif (args.start_from is not None or args.no_cache or args.diamond_only or args.fit_ucs or args.packings is not None
-          or args.workers is not None or args.scheduler is not None):
-        raise ValueError(f"--start-from / --no-cache / --diamond-only / --fit-ucs / --packings / --workers / "
-                         f"--scheduler: DEM calibration options; "
-                         f"solver = {args.solver!r} "
-                         f"does not take them (allowed with 'dem')")
-    report = api.calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
+    extra = _solver_options("calibrate", args, [args.solver])
+    report = solver_api(args.solver).calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
     if args.json:
         print(json.dumps(report, indent=1, default=str))
     else:
@@ -278,11 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p_run.add_argument("--force", action="store_true", help="recompute even if a finished result exists")
     p_run.add_argument("--no-vtk", action="store_true", help="skip the VTK files")
-    p_run.add_argument("--threads", type=int, default=None, metavar="N",
-                       help="DEM threads (default 1, or DTRS_DEM_THREADS); 2 pays off only on an otherwise "
-                            "idle machine (coarse segment bend 44 s on one thread, 31 s on two)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
     p_run.add_argument("--json", action="store_true", help="print the result record as JSON")
+    _add_solver_options("run", p_run)
     p_run.set_defaults(func=cmd_run)
 
     p_sweep = sub.add_parser("sweep", help="run many cases on dask.distributed (resumable)",
@@ -314,15 +302,12 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_cmp.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_cmp.add_argument("--out", metavar="DIR", default="out/compare", help="default: out/compare")
-    p_cmp.add_argument("--packings", type=int, default=None, metavar="N",
-                       help="run the DEM on N packings (seeds 0 .. N-1) and report means and their spread; "
-                            "the FEM runs once. Default 3 at coarse and default (one packing is one draw: the "
-                            "matrix bar's TRS scatters by about +-26 %% between packings), 1 at fine")
     p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
     p_cmp.add_argument("--quiet", action="store_true")
     p_cmp.add_argument("--json", action="store_true")
+    _add_solver_options("compare", p_cmp)
     p_cmp.set_defaults(func=cmd_compare)
 
     p_grit = sub.add_parser("grit", help="grit-shear check of both solvers over grain orientation (Table 3)",
@@ -345,24 +330,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_cal.add_argument("--out", metavar="FILE", required=True, help="parameter file to write")
     p_cal.add_argument("--resolution", choices=RESOLUTIONS, action="append", default=None,
                        help="levels to calibrate (repeatable; default coarse); a DEM file's other levels are kept")
-    p_cal.add_argument("--start-from", metavar="LEVEL", choices=RESOLUTIONS, default=None,
-                       help="dem: start from this level of --out instead of Table 4 (e.g. coarse for default)")
-    p_cal.add_argument("--diamond-only", action="store_true",
-                       help="dem: run only the diamond family's step (Table 2) on the levels --out holds")
-    p_cal.add_argument("--fit-ucs", action="store_true",
-                       help="dem: fit the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off: UCS reported)")
-    p_cal.add_argument("--no-cache", action="store_true",
-                       help="dem: do not keep finished runs (by default a rerun resumes from them)")
-    p_cal.add_argument("--packings", type=int, default=None, metavar="N",
-                       help="dem: fit the matrix bar's E and TRS on the mean over N packings (default: as the "
-                            "shipped file, 3 at coarse, 1 at default and fine)")
-    p_cal.add_argument("--workers", type=int, default=None, metavar="N",
-                       help="dem: run the independent runs (packings, grit packings) side by side on a dask "
-                            "LocalCluster of N single-thread processes (default: one process)")
-    p_cal.add_argument("--scheduler", default=None, metavar="ADDR",
-                       help="dem: ... or on the dask cluster at ADDR (e.g. tcp://10.0.0.5:8786)")
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
+    _add_solver_options("calibrate", p_cal)
     p_cal.set_defaults(func=cmd_calibrate)
     return parser
 

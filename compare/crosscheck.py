@@ -21,6 +21,7 @@ from cases import ResultRecord, atomic_write_text, get_layout
 from cases.measured import lookup, paper_lab, paper_pfc2d
 
 from .agreement import d_trs_pct, debond_jaccard, path_distance, relative_difference, stiffness_difference
+from .solvers import solver_api
 from .sweep import case_dir_name, sweep
 
 
@@ -83,8 +84,6 @@ def _paper_numbers(case: str) -> dict:
     return out
 
 
-#: solvers whose runs differ by seed (the DEM's packing); the others (the FEM's mesh is fixed) run once
-STOCHASTIC = ("dem",)
 
 
 def _mean(vals):
@@ -102,7 +101,7 @@ def crosscheck(case: str = "verify-30-40-c50", resolution: str = "coarse", out_r
                processes: bool = True, run=None, seeds: tuple[int, ...] = (0,)) -> CrossCheck:
     """Run case and matrix with each solver, and set the results side by side.
 
-    ``seeds``: the DEM's packings (each solver in :data:`STOCHASTIC` runs every seed; its summary holds
+    ``seeds``: the DEM's packings (each solver whose api is ``SEEDED`` runs every seed; its summary holds
     the means, each seed's values and their spread); the FEM runs once. One coarse DEM packing is one
     draw: the matrix bar's TRS scatters by about +-27 % between packings (docs/dem.md, Refinement)."""
     seeds = tuple(seeds)
@@ -111,7 +110,7 @@ def crosscheck(case: str = "verify-30-40-c50", resolution: str = "coarse", out_r
     layout = get_layout(case)
     out_root = Path(out_root)
     cases = [case] if case == "matrix" else [case, "matrix"]  # the segment is the slow run: start it first
-    per_solver = {s: (seeds if s in STOCHASTIC else (0,)) for s in solvers}
+    per_solver = {s: (seeds if solver_api(s).SEEDED else (0,)) for s in solvers}
     items = sweep(cases, list(solvers), out_root, resolution=resolution, seeds=per_solver, workers=workers,
                   progress=progress, processes=processes, run=run)
     failures = {}

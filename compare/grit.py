@@ -8,9 +8,10 @@ orientation is an arbitrary choice. This check runs every solver over
 :func:`cases.catalogue.grit_orientation_set` (one 60-degree period) at each
 exposure and compares the MEAN critical force with the lab's; the spread
 over orientation is reported beside it, because it says how much a single
-2D grain can be trusted. The DEM is also run on three packings (seeds, as
-its calibration is): at coarse resolution which boundary bonds sit where the
-tool pulls moves its critical force by a factor of two.
+2D grain can be trusted. The DEM is also run on several packings (seeds), as
+many as its calibration uses at that level (twelve at coarse and default,
+three at fine: :func:`default_seeds`): at coarse resolution which boundary
+bonds sit where the tool pulls moves its critical force by a factor of two.
 
 Runs go through :func:`compare.sweep.sweep` (dask), so every run is written
 atomically and a rerun reuses what is finished.
@@ -26,22 +27,20 @@ import numpy as np
 
 from cases import ResultRecord, atomic_write_text
 from cases.catalogue import grit_orientation_set
+from cases.grit import packing_standard_error
 from cases.measured import lookup, paper_lab, paper_pfc2d
 
-from dem.levels import packing_standard_error
-
+from .solvers import SOLVERS, solver_api
 from .sweep import sweep
 
 #: the grit cases of the paper's Table 3
 GRIT_CASES = ("grit-h230", "grit-h280")
 
-#: packings per solver: the DEM's critical force depends on which boundary bonds the packing puts
-#: where the tool pulls (at coarse the packings' means scatter with a std of 14 N, docs/dem.md, Grit
-#: shear), so it is averaged over the packings its calibration uses at that level
-#: (:data:`dem.calibrate.GRIT_PACKINGS`: twelve at coarse and default, three at fine); the FEM has no packing.
 def default_seeds(resolution: str) -> dict:
-    from dem.calibrate import grit_seeds
-    return {"dem": grit_seeds(resolution), "fem": (0,)}
+    """The seeds each solver runs the grit check on, as the solver says (``default_seeds("grit", ...)``): the
+    DEM's critical force depends on which boundary bonds the packing puts where the tool pulls, so it is
+    averaged over the packings its calibration uses at that level; the FEM runs once."""
+    return {name: solver_api(name).default_seeds("grit", resolution) for name in SOLVERS}
 
 
 @dataclass

@@ -1,35 +1,24 @@
 """Run one virtual test with a chosen solver, resuming finished work.
 
-The solvers never import each other; this module is the one place that
-picks a solver by name. Each solver package exposes ``<solver>.api.run``
-and ``<solver>.api.calibrate`` with the signatures below.
-
-Each solver also exposes ``<solver>.api.params_hash(params, resolution)``,
-the hash its records carry. Rerunning with the same inputs (layout, test,
-resolution, seed and parameter content) returns the record already on disk
-instead of recomputing (records are written atomically, so a record on disk is a
-finished one); ``force=True`` recomputes.
+The solver is reached through :func:`compare.solvers.solver_api`; its
+``params_hash(params, resolution)`` is the hash its records carry. Rerunning
+with the same inputs (layout, test, resolution, seed and parameter content)
+returns the record already on disk instead of recomputing (records are written
+atomically, so a record on disk is a finished one); ``force=True`` recomputes.
 """
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 from cases import CasesError, Layout, ResultRecord, get_layout
-from cases.result import RESOLUTIONS, SOLVERS, TESTS
+from cases.result import RESOLUTIONS, TESTS
+
+from .solvers import RunError, solver_api
+
+__all__ = ["RESULT_FILE", "RunError", "check_run_args", "finished_record", "run_case"]
 
 RESULT_FILE = "result.json"
-
-
-class RunError(CasesError):
-    """Bad arguments to a run, found before any expensive work."""
-
-
-def solver_api(solver: str):
-    if solver not in SOLVERS:
-        raise RunError(f"solver = {solver!r}: allowed {list(SOLVERS)}")
-    return importlib.import_module(f"{solver}.api")
 
 
 def check_run_args(test: str, resolution: str, seed) -> None:

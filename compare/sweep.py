@@ -17,7 +17,8 @@ from pathlib import Path
 
 from cases import SERIES, check_case_or_spec
 
-from .runner import check_run_args, run_case, solver_api
+from .runner import check_run_args, run_case
+from .solvers import solver_api
 
 
 @dataclass

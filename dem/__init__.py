@@ -21,15 +21,15 @@ model has unit out-of-plane thickness t = 1 m. Unit-suffixed names at the edges.
 
 import os as _os
 
-# How numba's OpenMP workers wait between parallel regions; it must be set before the
-# OpenMP runtime starts, so it follows the thread count asked for at import
-# (DTRS_DEM_THREADS, dem.engine.threads_for). One thread never enters a parallel region
-# (the serial twins run), so only the two-thread case matters. Measured on this 2-core
-# machine (2026-12-14): with the other core idle a region costs 4.5 us spinning (ACTIVE)
-# against 56-110 us sleeping (PASSIVE: each region wakes a halted vCPU), which made the
-# coarse segment bend 31.1 s on two threads spinning and 97.5 s sleeping (44.1 s on one);
-# with another process on the other core spinning turned a region into 5-8 ms. Two threads
-# are asked for only on an idle machine, so they spin; an explicit OMP_WAIT_POLICY wins.
+# How numba's OpenMP workers wait between parallel regions. The OpenMP runtime reads OMP_WAIT_POLICY
+# when numba starts its threads (at the first parallel region, not at import), so the policy follows
+# the thread count asked for: DTRS_DEM_THREADS here, or later dem.api.set_threads (the CLI's --threads),
+# which sets both before the first run. One thread never enters a parallel region (the serial twins
+# run), so only two or more matter. They spin (ACTIVE): a sleeping worker (PASSIVE) is woken at every
+# region, which on an idle 2-core machine made a coarse segment bend about three times slower than
+# spinning; with another process on the other core spinning is slower still, so two threads are for
+# an otherwise idle machine only (docs/speed.md). An explicit OMP_WAIT_POLICY wins.
+WAIT_POLICY_GIVEN = "OMP_WAIT_POLICY" in _os.environ
 _threads = _os.environ.get("DTRS_DEM_THREADS", "").strip()
 _os.environ.setdefault("OMP_WAIT_POLICY", "ACTIVE" if _threads.isdigit() and int(_threads) >= 2 else "PASSIVE")
 

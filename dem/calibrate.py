@@ -590,8 +590,9 @@ def _orientation_mean(case, level_name, level, seed):
 def grit_mean(case: str, level_name: str, level: dict, seeds=None) -> dict:
     """Mean grit-shear critical force of ``case`` over the six orientations and ``seeds`` (packings; None:
     :func:`grit_seeds` of the level); None if any run found no debonding. Per-seed, per-angle numbers
-    kept, and the standard error over packings (:func:`dem.levels.packing_standard_error`)."""
-    from .levels import packing_standard_error
+    kept, and the standard error over packings (:func:`cases.grit.packing_standard_error`)."""
+    from cases.grit import packing_standard_error
+
     seeds = grit_seeds(level_name) if seeds is None else tuple(seeds)
     per_seed = {}
     runs = [_submit(_orientation_mean, case, level_name, level, sd) for sd in seeds]

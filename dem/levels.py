@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cases.grit import packing_standard_error
+
 from . import params as P
 
 # (label, family, field, scale to the printed unit, unit)
@@ -118,19 +120,6 @@ def grit_table(doc: dict, level: str) -> str:
             rows.append(f"| {h} | standard error over packings | " + " | ".join("" for _ in angles)
                         + f" | +-{se:.1f} | | |")
     return "\n".join(rows)
-
-
-def packing_standard_error(seed_means) -> float | None:
-    """Standard error of a grit mean over packings: the sample std of the packings' means / sqrt(n).
-
-    The packing, not the run, is the independent draw: within a packing the six orientations are close
-    (std 1-18 N) while the packings' means differ by up to 2 x, so std(all runs) / sqrt(runs) would
-    understate the error by about 2 x."""
-    m = [float(v) for v in seed_means if v is not None]
-    if len(m) < 2:
-        return None
-    mean = sum(m) / len(m)
-    return (sum((v - mean) ** 2 for v in m) / (len(m) - 1)) ** 0.5 / len(m) ** 0.5
 
 
 def main(argv=None) -> int:

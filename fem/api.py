@@ -1,5 +1,6 @@
 """The front door of the FEM: ``run`` a virtual test (:mod:`fem.record`), ``calibrate`` the parameter file
-(:mod:`fem.calibrate`), ``params_hash``. Nothing in ``fem`` imports this module.
+(:mod:`fem.calibrate`), ``params_hash``, and what the command line asks of a solver
+(:class:`compare.solvers.SolverApi`). Nothing in ``fem`` imports this module.
 
 Bad input raises ValueError (:class:`fem.errors.FEMInputError`) naming the
 field, the value and what is allowed, before any mesh is built.
@@ -10,7 +11,11 @@ from __future__ import annotations
 from . import params as params_mod
 from .record import TESTS, run
 
-__all__ = ["TESTS", "calibrate", "params_hash", "run"]
+__all__ = ["SEEDED", "TESTS", "add_cli_options", "calibrate", "cli_options", "default_seeds", "params_hash", "run"]
+
+#: the mesh and the solve are fixed by the layout and the resolution: a run does not depend on its seed
+#: (the seed is recorded only)
+SEEDED = False
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True) -> dict:
@@ -24,3 +29,17 @@ def params_hash(params=None, resolution="coarse") -> str:
     """The params_hash a run with these parameters records (for resuming work)."""
     p, _ = params_mod.load(params)
     return params_mod.params_hash(p)
+
+
+def default_seeds(check: str, resolution: str) -> tuple[int, ...]:
+    """One run per check: the FEM does not depend on its seed."""
+    return (0,)
+
+
+def add_cli_options(command: str, parser) -> list:
+    """The FEM has no options of its own on the command line."""
+    return []
+
+
+def cli_options(command: str, args) -> dict:
+    return {}

@@ -93,3 +93,27 @@ def test_nothing_below_api_imports_api(graph, package):
     api = f"{package}.api"
     up = sorted(m for m, deps in graph.items() if top(m) == package and api in deps)
     assert up == [], f"{api} is the front door; these modules below it import it: {up}"
+
+
+def test_layers(graph):
+    allowed = {"cases": {"cases"}, "dem": {"cases", "dem"}, "fem": {"cases", "fem"},
+               "compare": {"cases", "compare"}}
+    wrong = sorted(f"{m} -> {d}" for m, deps in graph.items() for d in deps
+                   if top(d) not in allowed[top(m)] and not (m == SEAM and d in {f"{s}.api" for s in SOLVERS}))
+    assert wrong == [], (f"imports across layers (cases <- dem, fem <- compare; compare reaches a solver only "
+                         f"through {SEAM}, and only its api): {wrong}")
+
+
+def test_the_seam_names_the_solvers_the_record_allows():
+    from cases.result import SOLVERS as RECORD_SOLVERS
+    from compare.solvers import SOLVERS
+    assert tuple(SOLVERS) == RECORD_SOLVERS
+
+
+@pytest.mark.parametrize("solver", ("dem", "fem"))
+def test_each_solver_api_has_what_the_seam_uses(solver):
+    from compare.solvers import SolverApi, solver_api
+    api = solver_api(solver)
+    wanted = [n for n in dir(SolverApi) if not n.startswith("_")] + list(SolverApi.__annotations__)
+    missing = sorted(n for n in set(wanted) if not hasattr(api, n))
+    assert missing == [], f"{solver}.api lacks {missing} (compare.solvers.SolverApi)"
