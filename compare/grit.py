@@ -27,7 +27,7 @@ import numpy as np
 
 from cases import ResultRecord, atomic_write_text
 from cases.catalogue import grit_orientation_set
-from cases.grit import packing_standard_error
+from cases.grit import force_summary, packing_standard_error
 from cases.measured import lookup, paper_lab, paper_pfc2d
 
 from .solvers import SOLVERS, solver_api
@@ -79,13 +79,12 @@ class GritCheck:
 
 
 def summarise(forces: list[float | None], lab: float | None) -> dict:
-    """Mean, sample std, range and error of the mean over the runs that gave a force."""
-    f = np.array([v for v in forces if v is not None], dtype=float)
-    if f.size == 0:
+    """Mean, sample std, range (:func:`cases.grit.force_summary`) and error of the mean over the runs that
+    gave a force; {} where none did."""
+    s = force_summary(v for v in forces if v is not None)
+    if s["mean_n"] is None:
         return {}
-    mean = float(f.mean())
-    return dict(mean_n=mean, std_n=float(f.std(ddof=1)) if f.size > 1 else 0.0, min_n=float(f.min()),
-                max_n=float(f.max()), error_pct=None if not lab else 100.0 * (mean - lab) / lab)
+    return {**s, "error_pct": None if not lab else 100.0 * (s["mean_n"] - lab) / lab}
 
 
 def grit_check(cases: tuple[str, ...] = GRIT_CASES, solvers: tuple[str, ...] = ("dem", "fem"),

@@ -553,33 +553,25 @@ def calibrate_diamond(level_name: str, level: dict, seed: int = 0, tol: float = 
 
 def orientation_mean(case: str, params=None, resolution: str = "coarse", seed: int = 0, angles_deg=None,
                      protocol=None, progress: bool = False, cache_dir=None) -> dict:
-    """Critical force of ``case`` (e.g. ``grit-h230``) at each orientation of
-    ``cases.catalogue.grit_orientation_set`` and their mean (the quantity the
-    calibration fits and verifies). A run with no critical force (no debonding
-    within ``max_travel_mm``) makes the mean None: it is never averaged away (and the
-    remaining orientations are not run).
+    """The DEM grit-shear critical force of ``case`` (e.g. ``grit-h230``) over its orientations
+    (:func:`cases.grit.orientation_mean`: the quantity the calibration fits and verifies), on packing
+    ``seed``; ``protocol``: a :class:`dem.virtual.grit_shear.GritShearProtocol` (None: its defaults).
 
-    Returns {"mean_n", "std_n" (population), "min_n", "max_n", "per_angle": [{angle_deg,
-    critical_force_n, critical_by, peak_force_n, n_boundary_bonds, n_boundary_broken}]}."""
-    from cases.catalogue import grit_orientation_set
+    Returns {"mean_n", "std_n", "min_n", "max_n", "per_angle": [{angle_deg, critical_force_n,
+    critical_by, peak_force_n, n_boundary_bonds, n_boundary_broken}]}; the mean is None where a run
+    found no debonding within the protocol's travel."""
+    from cases.grit import orientation_mean as summarise_orientations
 
     from .record import run
-    rows = []
-    for lay in grit_orientation_set(case, angles_deg):
-        rec = run(lay, test="grit_shear", resolution=resolution, seed=seed, params=params, progress=progress,
+
+    def critical_force(layout):
+        rec = run(layout, test="grit_shear", resolution=resolution, seed=seed, params=params, progress=progress,
                   vtk=False, protocol=protocol, cache_dir=cache_dir)
-        rows.append({"angle_deg": lay.grains[0].angle_deg, "critical_force_n": rec.critical_force_n,
-                     "critical_by": rec.extra["critical_by"], "peak_force_n": rec.peak_force_n,
-                     "n_boundary_bonds": rec.extra["n_boundary_bonds"],
-                     "n_boundary_broken": rec.extra["n_boundary_broken"]})
-        if rec.critical_force_n is None:
-            break          # the mean is None anyway: spare the other orientations
-    vals = [r["critical_force_n"] for r in rows]
-    if any(v is None for v in vals):
-        return {"mean_n": None, "std_n": None, "min_n": None, "max_n": None, "per_angle": rows}
-    a = np.array(vals)
-    return {"mean_n": float(a.mean()), "std_n": float(a.std()), "min_n": float(a.min()), "max_n": float(a.max()),
-            "per_angle": rows}
+        return rec.critical_force_n, {"critical_by": rec.extra["critical_by"], "peak_force_n": rec.peak_force_n,
+                                      "n_boundary_bonds": rec.extra["n_boundary_bonds"],
+                                      "n_boundary_broken": rec.extra["n_boundary_broken"]}
+
+    return summarise_orientations(case, critical_force, angles_deg)
 
 
 def _orientation_mean(case, level_name, level, seed):
@@ -591,7 +583,7 @@ def grit_mean(case: str, level_name: str, level: dict, seeds=None) -> dict:
     """Mean grit-shear critical force of ``case`` over the six orientations and ``seeds`` (packings; None:
     :func:`grit_seeds` of the level); None if any run found no debonding. Per-seed, per-angle numbers
     kept, and the standard error over packings (:func:`cases.grit.packing_standard_error`)."""
-    from cases.grit import packing_standard_error
+    from cases.grit import force_summary, packing_standard_error
 
     seeds = grit_seeds(level_name) if seeds is None else tuple(seeds)
     per_seed = {}
@@ -604,9 +596,8 @@ def grit_mean(case: str, level_name: str, level: dict, seeds=None) -> dict:
     means = [v["mean_n"] for v in per_seed.values()]
     if any(m is None for m in means):
         return {"mean_n": None, "per_seed": per_seed}
-    allv = [r["critical_force_n"] for v in per_seed.values() for r in v["per_angle"]]
-    return {"mean_n": float(sum(allv) / len(allv)), "seed_means_n": means,
-            "std_all_n": float(math.sqrt(sum((x - sum(allv) / len(allv)) ** 2 for x in allv) / len(allv))),
+    every = force_summary(r["critical_force_n"] for v in per_seed.values() for r in v["per_angle"])
+    return {"mean_n": every["mean_n"], "seed_means_n": means, "std_all_n": every["std_n"],
             "standard_error_over_packings_n": packing_standard_error(means), "per_seed": per_seed}
 
 

@@ -67,10 +67,17 @@ def default_every_s() -> float:
     return v
 
 
-def _restorable() -> dict:
-    """The only classes a checkpoint may rebuild (by their registered name): the drivers' loop-state objects."""
-    from .virtual.grit_shear import FirstDrop
-    return {"grit_shear.FirstDrop": FirstDrop}
+#: the only classes a checkpoint may rebuild, by their registered name: the drivers' loop-state objects,
+#: each registered where it is defined (:func:`restorable`), so that this module imports no driver
+RESTORABLE: dict[str, type] = {}
+
+
+def restorable(name: str):
+    """Class decorator: let checkpoints save and rebuild instances of the class under ``name``."""
+    def register(cls):
+        RESTORABLE[name] = cls
+        return cls
+    return register
 
 
 class _Encoder:
@@ -81,7 +88,7 @@ class _Encoder:
         self.arrays: dict[str, np.ndarray] = {}
         self._ids: dict[int, dict] = {}
         self._keep = []              # the encoded objects, alive until saved (ids stay unique)
-        self._names = {cls: name for name, cls in _restorable().items()}
+        self._names = {cls: name for name, cls in RESTORABLE.items()}
 
     def _array(self, a: np.ndarray) -> dict:
         if a.dtype.hasobject:
@@ -136,7 +143,7 @@ class _Decoder:
     def __init__(self, arrays):
         self.arrays = arrays
         self._loaded: dict[str, np.ndarray] = {}
-        self._classes = _restorable()
+        self._classes = dict(RESTORABLE)
 
     def _array(self, name) -> np.ndarray:
         if not isinstance(name, str) or name not in self.arrays.files or name == HEADER:

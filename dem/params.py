@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cases.paramfile import read_params
+
 FORMAT = "dtrs-dem-params"
 VERSION = 1
 LEVELS = ("coarse", "default", "fine")
@@ -145,20 +147,8 @@ def validate(doc, level: str | None = None) -> dict:
 
 def load(params=None, level: str | None = None) -> tuple[dict, str]:
     """Resolve ``params`` (None = shipped default file, a path, or a dict) -> (validated doc, source)."""
-    if params is None:
-        params = DEFAULT_PATH
-    if isinstance(params, (str, Path)):
-        path = Path(params)
-        if not path.is_file():
-            raise ValueError(f"params = {str(path)!r}: no such file")
-        try:
-            doc = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"params = {str(path)!r}: not valid JSON ({exc})") from None
-        return validate(doc, level), str(path)
-    if isinstance(params, dict):
-        return validate(params, level), "dict"
-    raise ValueError(f"params = {params!r}: allowed None, a path to a JSON file, or a dict")
+    doc, source = read_params(params, DEFAULT_PATH)
+    return validate(doc, level), source
 
 
 def params_hash(level_block: dict) -> str:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cases import Layout
+from cases.grit import force_summary, orientation_mean
 
 from .errors import FEMConvergenceError, FEMInputError
 from .mesh import FEMMesh, build_mesh, check_resolution
@@ -170,7 +171,8 @@ def run_grit(layout: Layout, params: dict, resolution="coarse", progress: bool =
 
 @dataclass
 class GritMean:
-    """Critical forces (3D, N) of one exposure over the orientation set, their mean and spread."""
+    """Critical forces (3D, N) of one exposure over the orientation set, their mean and spread
+    (:func:`cases.grit.force_summary`)."""
 
     angles_deg: list
     critical_n: list
@@ -178,16 +180,15 @@ class GritMean:
 
     @property
     def mean_n(self) -> float:
-        return float(np.mean(self.critical_n))
+        return force_summary(self.critical_n)["mean_n"]
 
     @property
     def spread_n(self) -> float:
         """Sample standard deviation over the orientations (N)."""
-        return float(np.std(self.critical_n, ddof=1)) if len(self.critical_n) > 1 else 0.0
+        return force_summary(self.critical_n)["std_n"]
 
     def as_dict(self) -> dict:
-        return {"angles_deg": self.angles_deg, "critical_n": self.critical_n, "mean_n": self.mean_n,
-                "std_n": self.spread_n, "min_n": float(min(self.critical_n)), "max_n": float(max(self.critical_n))}
+        return {"angles_deg": self.angles_deg, "critical_n": self.critical_n, **force_summary(self.critical_n)}
 
 
 def run_grit_mean(case: str, params: dict, resolution="coarse", angles_deg=None,
@@ -196,13 +197,11 @@ def run_grit_mean(case: str, params: dict, resolution="coarse", angles_deg=None,
     :func:`cases.catalogue.grit_orientation_set` (0, 10, ..., 50 deg: one period of the hexagon);
     the calibration and verification use the mean (a 2D hexagon's critical force depends on how its
     widest section sits against the bond level, real grits lie at random orientations)."""
-    from cases.catalogue import grit_orientation_set
-
     t0 = time.perf_counter()
-    layouts = grit_orientation_set(case, angles_deg)
-    angles, crit = [], []
-    for lay in layouts:
-        g = run_grit(lay, params, resolution, drop_fraction=drop_fraction)
-        angles.append(float(lay.grains[0].angle_deg))
-        crit.append(float(g.critical_line_force * lay.specimen.thickness_mm))
-    return GritMean(angles, crit, time.perf_counter() - t0)
+
+    def critical_force(layout):
+        g = run_grit(layout, params, resolution, drop_fraction=drop_fraction)
+        return float(g.critical_line_force * layout.specimen.thickness_mm), {}
+
+    rows = orientation_mean(case, critical_force, angles_deg)["per_angle"]
+    return GritMean([r["angle_deg"] for r in rows], [r["critical_force_n"] for r in rows], time.perf_counter() - t0)

@@ -23,6 +23,8 @@ import json
 import math
 from pathlib import Path
 
+from cases.paramfile import read_params
+
 from .errors import FEMInputError
 
 DEFAULT_PATH = Path(__file__).parent / "params" / "default.json"
@@ -60,18 +62,8 @@ def validate(params: dict, where: str = "params") -> dict:
 
 def load(params=None) -> tuple[dict, str]:
     """(params, source): None -> the shipped default file, a path, or a dict."""
-    if params is None:
-        params = DEFAULT_PATH
-    if isinstance(params, (str, Path)):
-        path = Path(params)
-        if not path.is_file():
-            raise FEMInputError(f"params = {str(path)!r}: no such file")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise FEMInputError(f"params = {str(path)!r}: not valid JSON ({exc})") from exc
-        return validate(data, where=str(path)), str(path)
-    return validate(params), "dict"
+    data, source = read_params(params, DEFAULT_PATH, error=FEMInputError)
+    return validate(data, where=source if source != "dict" else "params"), source
 
 
 def params_hash(params: dict) -> str:

@@ -53,7 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checkpoint import resume, tick
+from ..checkpoint import restorable, resume, tick
 from .common import MM, broken_bond_table
 
 
@@ -61,6 +61,7 @@ from .common import MM, broken_bond_table
 GRIT_RADIUS_SCALE = 0.5
 
 
+@restorable("grit_shear.FirstDrop")
 class FirstDrop:
     """The critical-force rule of the module docstring, fed one record at a time.
 
