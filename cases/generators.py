@@ -29,6 +29,9 @@ from .grain import Grain
 from .layout import (
     DEFAULT_GRAIN_GAP_MM,
     DEFAULT_SURFACE_GAP_MM,
+    MAX_GRAINS,
+    MIN_GRAIN_SIZE_UM,
+    RSA_JAMMING_FRACTION,
     Layout,
     concentration_to_area_fraction,
     grain_count_for_concentration,
@@ -42,18 +45,72 @@ def _resolve_count(count, conc_pct, size_um, specimen, who: str) -> int:
     if count is not None:
         if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
             raise LayoutError(f"{who}: count = {count!r}: must be an integer >= 0")
+        if count > MAX_GRAINS:
+            raise LayoutError(f"{who}: count = {count}: allowed at most MAX_GRAINS = {MAX_GRAINS}")
+        _check_area(int(count), size_um, specimen, who)
         return int(count)
     if not isinstance(conc_pct, (int, float)) or not math.isfinite(conc_pct) or conc_pct < 0:
         raise LayoutError(f"{who}: conc_pct = {conc_pct!r}: must be a number >= 0 (100 % = 25 vol %)")
     if concentration_to_area_fraction(conc_pct) >= 1.0:
         raise PackingError(f"{who}: conc_pct = {conc_pct}: means an area fraction >= 1; allowed < 400 %")
-    return grain_count_for_concentration(conc_pct, size_um, specimen)
+    n = grain_count_for_concentration(conc_pct, size_um, specimen)
+    if n == 0 and conc_pct > 0:
+        # a recipe that asks for diamond must not come back as a matrix bar labelled with its concentration
+        one = 100.0 * 0.5 * math.sqrt(3.0) * (size_um * 1e-3) ** 2 / specimen.area_mm2 / 0.25
+        raise LayoutError(f"{who}: conc_pct = {conc_pct:g} with size_um = {size_um:g} rounds to 0 grains in "
+                          f"{specimen.length_mm:g} x {specimen.height_mm:g} mm; allowed conc_pct >= {one / 2:.3g} "
+                          f"(half a grain), conc_pct = 0 or count")
+    _check_area(n, size_um, specimen, who)
+    return n
 
 
-def _check_size(size_um, who: str) -> float:
+def _check_area(n: int, size_um: float, specimen: Specimen, who: str) -> None:
+    """The grains' own area must fit the specimen (the area fraction below 1)."""
+    frac = n * 0.5 * math.sqrt(3.0) * (size_um * 1e-3) ** 2 / specimen.area_mm2
+    if frac >= 1.0:
+        raise PackingError(f"{who}: {n} grains of {size_um:g} um cover an area fraction {frac:.3g} of the "
+                           f"{specimen.length_mm:g} x {specimen.height_mm:g} mm specimen; allowed below 1 "
+                           f"(fewer or smaller grains)")
+
+
+def _check_rsa_room(sizes_um: list[float], specimen: Specimen, surface_gap_mm: float, grain_gap_mm: float,
+                    who: str) -> None:
+    """Refuse before trying a random packing that cannot succeed: the grains with half the grain gap around
+    each, over the area their centres may reach, above RSA's jamming fraction."""
+    if not sizes_um:
+        return
+    L, H = specimen.length_mm, specimen.height_mm
+    room = max(L - 2 * surface_gap_mm, 0.0) * max(H - 2 * surface_gap_mm, 0.0)
+    need = sum(0.5 * math.sqrt(3.0) * (s * 1e-3 + grain_gap_mm) ** 2 for s in sizes_um)
+    frac = need / room if room > 0 else math.inf
+    if frac > RSA_JAMMING_FRACTION:
+        raise PackingError(
+            f"{who}: {len(sizes_um)} grains ({sum(0.5 * math.sqrt(3) * (s * 1e-3) ** 2 for s in sizes_um) / (L * H):.3f}"
+            f" area fraction) with grain_gap_mm = {grain_gap_mm:g} need {frac:.3f} of the room inside the surface "
+            f"gap; random sequential addition jams at {RSA_JAMMING_FRACTION} (Feder 1980): allowed at most that. "
+            f"Lower count/conc_pct or grain_gap_mm, or use uniform/rows")
+
+
+def _check_size(size_um, who: str, specimen: Specimen | None = None) -> float:
+    """A grain size (um across flats) in MIN_GRAIN_SIZE_UM .. what fits the specimen's height (or length)."""
     if isinstance(size_um, bool) or not isinstance(size_um, (int, float)) or not math.isfinite(size_um) or size_um <= 0:
         raise LayoutError(f"{who}: size_um = {size_um!r}: must be a number > 0 (across flats, um)")
+    if size_um < MIN_GRAIN_SIZE_UM:
+        raise LayoutError(f"{who}: size_um = {size_um:g}: allowed >= MIN_GRAIN_SIZE_UM = {MIN_GRAIN_SIZE_UM:g} um "
+                          f"(smaller than any solver level resolves)")
+    if specimen is not None and size_um * 1e-3 >= min(specimen.length_mm, specimen.height_mm):
+        raise LayoutError(f"{who}: size_um = {size_um:g}: a grain wider than the {specimen.length_mm:g} x "
+                          f"{specimen.height_mm:g} mm specimen; allowed below {min(specimen.length_mm, specimen.height_mm) * 1e3:g} um")
     return float(size_um)
+
+
+def _check_angle(angle_deg, who: str) -> None:
+    from .grain import MAX_ANGLE_DEG
+    if angle_deg is None:
+        return
+    if isinstance(angle_deg, bool) or not isinstance(angle_deg, (int, float)) or not abs(angle_deg) <= MAX_ANGLE_DEG:
+        raise LayoutError(f"{who}: angle_deg = {angle_deg!r}: allowed a number in -{MAX_ANGLE_DEG:g} .. "
+                          f"{MAX_ANGLE_DEG:g} (a hexagon repeats every 60 deg)")
 
 
 def matrix(specimen: Specimen | None = None, **layout_kw) -> Layout:
@@ -89,7 +146,8 @@ def uniform(
     """Even spread: a staggered lattice with the number of rows that maximises the
     smallest nearest-neighbour distance among the lattices that fit."""
     specimen = specimen or Specimen()
-    size_um = _check_size(size_um, "uniform")
+    size_um = _check_size(size_um, "uniform", specimen)
+    _check_angle(angle_deg, "uniform")
     n = _resolve_count(count, conc_pct, size_um, specimen, "uniform")
     if n == 0:
         return Layout(specimen, (), surface_gap_mm, grain_gap_mm, **layout_kw)
@@ -195,8 +253,10 @@ def random(
     """Random non-overlapping grains of one size; rotations uniform in [0, 60) deg
     unless angle_deg fixes them."""
     specimen = specimen or Specimen()
-    size_um = _check_size(size_um, "random")
+    size_um = _check_size(size_um, "random", specimen)
+    _check_angle(angle_deg, "random")
     n = _resolve_count(count, conc_pct, size_um, specimen, "random")
+    _check_rsa_room([size_um] * n, specimen, surface_gap_mm, grain_gap_mm, "random")
     rng = np.random.default_rng(seed)
     grains = _rsa([size_um] * n, rng, specimen, surface_gap_mm, grain_gap_mm, angle_deg, max_attempts, "random")
     return Layout(specimen, grains, surface_gap_mm, grain_gap_mm, **layout_kw)
@@ -216,12 +276,16 @@ def mixed(
     specimen = specimen or Specimen()
     if not counts:
         raise LayoutError("mix: give at least one size_um=count pair, e.g. mix:550=29,380=31")
+    _check_angle(angle_deg, "mix")
     sizes: list[float] = []
     for size, n in counts.items():
-        _check_size(size, "mix")
+        _check_size(size, "mix", specimen)
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise LayoutError(f"mix: count for {size:g} um = {n!r}: must be an integer >= 0")
+        if len(sizes) + n > MAX_GRAINS:
+            raise LayoutError(f"mix: {len(sizes) + n} grains in all; allowed at most MAX_GRAINS = {MAX_GRAINS}")
         sizes += [float(size)] * int(n)
+    _check_rsa_room(sizes, specimen, surface_gap_mm, grain_gap_mm, "mix")
     rng = np.random.default_rng(seed)
     grains = _rsa(sizes, rng, specimen, surface_gap_mm, grain_gap_mm, angle_deg, max_attempts, "mix")
     return Layout(specimen, grains, surface_gap_mm, grain_gap_mm, **layout_kw)
@@ -252,7 +316,8 @@ def rows(
     length / grains-in-row (a periodic spread with half a pitch at each end).
     """
     specimen = specimen or Specimen()
-    size_um = _check_size(size_um, "rows")
+    size_um = _check_size(size_um, "rows", specimen)
+    _check_angle(angle_deg, "rows")
     if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) or n_rows < 1:
         raise LayoutError(f"rows: n_rows = {n_rows!r}: must be an integer >= 1")
     n = _resolve_count(count, conc_pct, size_um, specimen, "rows")
@@ -295,12 +360,31 @@ def read_grains_csv(path: str | Path) -> tuple[Grain, ...]:
     path = Path(path)
     if not path.is_file():
         raise LayoutError(f"file: {str(path)!r} does not exist or is not a file")
-    with path.open(newline="") as fh:
-        lines = [(no, line) for no, line in enumerate(fh, start=1) if line.strip() and not line.lstrip().startswith("#")]
+    # a grain line is well under 200 bytes: a file far beyond MAX_GRAINS lines is refused unread
+    limit = 200 * (MAX_GRAINS + 1) + 65536
+    if path.stat().st_size > limit:
+        raise LayoutError(f"file: {str(path)!r} is {path.stat().st_size:,} bytes; a grains CSV of at most "
+                          f"MAX_GRAINS = {MAX_GRAINS} grains is allowed up to {limit:,} bytes")
+    raw = path.read_bytes()
+    if b"\0" in raw:
+        raise LayoutError(f"file: {str(path)!r} is not a text CSV (it holds NUL bytes: a binary file?); expected "
+                          f"columns {', '.join(CSV_COLUMNS)}")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise LayoutError(f"file: {str(path)!r} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}); "
+                          f"expected a CSV with columns {', '.join(CSV_COLUMNS)}") from None
+    lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
         raise LayoutError(f"{path}: no header line; expected columns {', '.join(CSV_COLUMNS)}")
+    if len(lines) - 1 > MAX_GRAINS:
+        raise LayoutError(f"{path}: {len(lines) - 1} grain rows; allowed at most MAX_GRAINS = {MAX_GRAINS}")
     reader = csv.reader([line for _, line in lines])
     header = [h.strip() for h in next(reader)]
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        raise LayoutError(f"{path} line {lines[0][0]}: column(s) {twice} given more than once; each column once")
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         raise LayoutError(f"{path} line {lines[0][0]}: missing column(s) {missing}; expected {list(CSV_COLUMNS)}"
@@ -368,8 +452,7 @@ def grit(h_um: float, size_um: float = 550.0, angle_deg: float = 0.0, **layout_k
     docs/cases.md.
     """
     size_um = _check_size(size_um, "grit")
-    if not isinstance(angle_deg, (int, float)) or not math.isfinite(angle_deg):
-        raise LayoutError(f"grit: angle_deg = {angle_deg!r}: must be a finite number of degrees")
+    _check_angle(angle_deg, "grit")
     probe = Grain(0.0, 0.0, size_um, angle_deg)
     top_um = float(probe.vertices_mm()[:, 1].max()) * 1e3
     bottom_um = -float(probe.vertices_mm()[:, 1].min()) * 1e3

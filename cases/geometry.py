@@ -68,3 +68,37 @@ def surface_gaps(vertices: np.ndarray, length_mm: float, height_mm: float) -> np
     x, y = v[..., 0], v[..., 1]
     return np.minimum.reduce([x.min(axis=1), (length_mm - x).min(axis=1),
                               y.min(axis=1), (height_mm - y).min(axis=1)])
+
+
+class HexagonIndex:
+    """Which hexagon holds a point, through a k-d tree of the centres (scipy.spatial.cKDTree): each query
+    tests only the hexagons whose circumcircle can reach the point, so n points against N grains cost
+    about (n + N) log N, not n N."""
+
+    def __init__(self, vertices: np.ndarray):
+        from scipy.spatial import cKDTree
+
+        self.vertices = np.asarray(vertices, dtype=float).reshape(-1, 6, 2)
+        self.centres = self.vertices.mean(axis=1)
+        self.reach = float(np.linalg.norm(self.vertices - self.centres[:, None, :], axis=2).max()) \
+            if len(self.vertices) else 0.0
+        self.tree = cKDTree(self.centres) if len(self.vertices) else None
+
+    def containing(self, points, tol: float = 1e-12) -> np.ndarray:
+        """For each point (n, 2), the index of a hexagon holding it strictly inside (every edge's cross
+        product > ``tol``, counter-clockwise vertices), or -1."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        out = np.full(len(pts), -1, dtype=np.int64)
+        if self.tree is None or len(pts) == 0:
+            return out
+        for k, near in enumerate(self.tree.query_ball_point(pts, self.reach * (1 + 1e-9) + tol)):
+            if not near:
+                continue
+            poly = self.vertices[near]                      # (m, 6, 2)
+            d = np.roll(poly, -1, axis=1) - poly
+            r = pts[k] - poly
+            inside = np.all(d[..., 0] * r[..., 1] - d[..., 1] * r[..., 0] > tol, axis=1)
+            hit = np.flatnonzero(inside)
+            if hit.size:
+                out[k] = near[int(hit[0])]
+        return out

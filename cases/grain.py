@@ -19,6 +19,14 @@ from .errors import LayoutError
 
 SQRT3 = math.sqrt(3.0)
 
+#: the smallest grain (across flats, um): below the finest level of both solvers (DEM fine discs 25 um mean
+#: radius, dem/packing.py; FEM fine elements 30 um at grains, fem/mesh.py), so no level could resolve it
+#: (tests/cases/test_bounds.py holds it to both); each solver also checks its own level's size
+MIN_GRAIN_SIZE_UM = 10.0
+#: the largest |rotation| a grain may carry (deg): a hexagon repeats every 60 deg, and cos/sin of a huge
+#: angle (1e308) lose every digit
+MAX_ANGLE_DEG = 360.0
+
 
 @dataclass(frozen=True)
 class Grain:
@@ -40,8 +48,12 @@ class Grain:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise LayoutError(f"Grain.{name} = {value!r}: must be a finite number")
-        if self.size_um <= 0:
-            raise LayoutError(f"Grain.size_um = {self.size_um!r}: must be > 0 (um, across flats)")
+        if self.size_um < MIN_GRAIN_SIZE_UM:
+            raise LayoutError(f"Grain.size_um = {self.size_um!r}: allowed >= MIN_GRAIN_SIZE_UM = {MIN_GRAIN_SIZE_UM:g}"
+                              f" (um, across flats; smaller than any solver level resolves)")
+        if abs(self.angle_deg) > MAX_ANGLE_DEG:
+            raise LayoutError(f"Grain.angle_deg = {self.angle_deg!r}: allowed -{MAX_ANGLE_DEG:g} .. {MAX_ANGLE_DEG:g} "
+                              f"(a hexagon repeats every 60 deg)")
         for key, value in self.props.items():
             if not isinstance(key, str) or isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise LayoutError(

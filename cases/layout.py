@@ -23,13 +23,20 @@ from scipy.spatial import cKDTree
 
 from .errors import LayoutError
 from .geometry import hexagon_vertices, polygon_gaps, surface_gaps
-from .grain import Grain
+from .grain import MAX_ANGLE_DEG, MIN_GRAIN_SIZE_UM, Grain  # noqa: F401  (the bounds, re-exported)
 from .specimen import Specimen
 
 #: area (volume) fraction of diamond at 100 % concentration
 FRACTION_AT_100_PCT = 0.25
 DEFAULT_SURFACE_GAP_MM = 0.05
 DEFAULT_GRAIN_GAP_MM = 0.05
+
+#: the most grains a layout may hold: 5.8 x the largest model the paper ran (172 grains, conc-100); the FEM
+#: meshes every boundary and the DEM clusters every grain, so a count far beyond is a typo, not a study
+MAX_GRAINS = 1000
+#: random sequential addition of equal discs jams at an area fraction of 0.547 (Feder 1980, J. Theor. Biol.
+#: 87:237); the random and mix generators refuse a request above it (gaps included) instead of trying for long
+RSA_JAMMING_FRACTION = 0.547
 
 
 def concentration_to_area_fraction(conc_pct: float) -> float:
@@ -41,9 +48,13 @@ def area_fraction_to_concentration(fraction: float) -> float:
 
 
 def grain_count_for_concentration(conc_pct: float, size_um: float, specimen: Specimen) -> int:
-    """Number of grains of one size that gives the concentration (rounded)."""
+    """Number of grains of one size that gives the concentration (rounded); LayoutError beyond MAX_GRAINS."""
     grain_area = 0.5 * math.sqrt(3.0) * (size_um * 1e-3) ** 2
-    return int(round(concentration_to_area_fraction(conc_pct) * specimen.area_mm2 / grain_area))
+    exact = concentration_to_area_fraction(conc_pct) * specimen.area_mm2 / grain_area
+    if not exact <= MAX_GRAINS + 0.5:
+        raise LayoutError(f"conc_pct = {conc_pct:g} with size_um = {size_um:g} asks for {exact:.4g} grains; allowed "
+                          f"at most MAX_GRAINS = {MAX_GRAINS} (a larger size_um or a lower conc_pct)")
+    return int(round(exact))
 
 
 @dataclass(frozen=True)
@@ -73,6 +84,11 @@ class Layout:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise LayoutError(f"Layout.{name} = {value!r}: must be a finite number >= 0 (mm)")
+            if value >= min(self.specimen.length_mm, self.specimen.height_mm) / 2:
+                raise LayoutError(f"Layout.{name} = {value!r} mm: allowed below half the specimen's height "
+                                  f"({min(self.specimen.length_mm, self.specimen.height_mm) / 2:g} mm)")
+        if len(self.grains) > MAX_GRAINS:
+            raise LayoutError(f"Layout: {len(self.grains)} grains; allowed at most MAX_GRAINS = {MAX_GRAINS}")
         self._validate()
 
     # ------------------------------------------------------------------ checks
@@ -94,7 +110,7 @@ class Layout:
                 )
         else:
             gaps = surface_gaps(verts, sp.length_mm, sp.height_mm)
-            bad = np.flatnonzero(gaps < self.surface_gap_mm - 1e-9)
+            bad = np.flatnonzero(~(gaps >= self.surface_gap_mm - 1e-9))
             if bad.size:
                 i = int(bad[0])
                 g = self.grains[i]
@@ -127,7 +143,7 @@ class Layout:
         near = d < radii[i] + radii[j] + min_gap
         i, j = i[near], j[near]
         gaps = polygon_gaps(verts[i], verts[j])
-        close = gaps < min_gap - 1e-9
+        close = ~(gaps >= min_gap - 1e-9)
         return i[close], j[close], gaps[close]
 
     # ------------------------------------------------------------ arrays (mm)
@@ -241,6 +257,18 @@ class Layout:
             name=data.get("name"),
             spec=data.get("spec"),
         )
+
+    def check_resolvable(self, min_size_mm: float, who: str) -> None:
+        """Refuse grains smaller across flats than ``min_size_mm``: what a solver's level can resolve (one
+        DEM disc across, one FEM element at a grain). ``who`` names the solver and level in the message."""
+        if not self.grains:
+            return
+        sizes = self.sizes_mm()
+        i = int(np.argmin(sizes))
+        if sizes[i] < min_size_mm:
+            raise LayoutError(f"grain {i} at ({self.grains[i].x_mm:.4g}, {self.grains[i].y_mm:.4g}) mm: size_um = "
+                              f"{self.grains[i].size_um:g}; {who} resolves grains of at least {min_size_mm * 1e3:g} um "
+                              f"across flats (use a finer resolution or larger grains)")
 
     def content_hash(self) -> str:
         """sha256 of the geometry (specimen and grains, not the name), for result records."""

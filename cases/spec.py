@@ -32,6 +32,8 @@ import math
 from dataclasses import dataclass, field
 
 from .errors import SpecError
+from .grain import MAX_ANGLE_DEG, MIN_GRAIN_SIZE_UM
+from .layout import MAX_GRAINS
 
 INT, FLOAT = "integer", "number"
 
@@ -124,7 +126,11 @@ def parse_spec(text: str) -> ParsedSpec:
         return ParsedSpec("file", {}, rest.strip())
     params: dict = {}
     types = KINDS[kind]
-    for item in filter(None, (p.strip() for p in rest.split(","))) if rest.strip() else ():
+    items = [p.strip() for p in rest.split(",")] if rest.strip() else []
+    for pos, item in enumerate(items):
+        if not item:
+            raise SpecError(f"spec {text!r}: item {pos + 1} is empty (two commas, or a comma at an end); "
+                            f"expected KEY=VALUE items separated by single commas")
         key, eq, value = item.partition("=")
         key, value = key.strip(), value.strip()
         if not eq or not key or not value:
@@ -136,8 +142,8 @@ def parse_spec(text: str) -> ParsedSpec:
             if size in params:
                 raise SpecError(f"spec {text!r}: size {key} um given twice")
             count = _convert(value, INT, f"count of {key} um grains", text)
-            if count < 0:
-                raise SpecError(f"spec {text!r}: count of {key} um grains = {count}: must be >= 0")
+            if count < 0 or count > MAX_GRAINS:
+                raise SpecError(f"spec {text!r}: count of {key} um grains = {count}: allowed 0 .. {MAX_GRAINS}")
             params[size] = count
             continue
         if key not in types:
@@ -164,3 +170,19 @@ def _check_values(kind: str, params: dict, text: str) -> None:
             raise SpecError(f"spec {text!r}: {key} = {_fmt_number(value)}: must be > 0")
         if key in nonneg and value < 0:
             raise SpecError(f"spec {text!r}: {key} = {_fmt_number(value)}: must be >= 0")
+    # bounds the layout itself enforces, checked here too so that a sweep refuses them before any work
+    sizes = [k for k in params if isinstance(k, float)] + ([params["size_um"]] if "size_um" in params else [])
+    for size in sizes:
+        if size < MIN_GRAIN_SIZE_UM:
+            raise SpecError(f"spec {text!r}: size_um = {_fmt_number(size)}: allowed >= MIN_GRAIN_SIZE_UM = "
+                            f"{MIN_GRAIN_SIZE_UM:g} um (smaller than any solver level resolves)")
+    if params.get("count", 0) > MAX_GRAINS:
+        raise SpecError(f"spec {text!r}: count = {params['count']}: allowed at most MAX_GRAINS = {MAX_GRAINS}")
+    if kind == "mix" and sum(v for k, v in params.items() if isinstance(k, float)) > MAX_GRAINS:
+        raise SpecError(f"spec {text!r}: {sum(v for k, v in params.items() if isinstance(k, float))} grains in "
+                        f"all; allowed at most MAX_GRAINS = {MAX_GRAINS}")
+    if "angle_deg" in params and abs(params["angle_deg"]) > MAX_ANGLE_DEG:
+        raise SpecError(f"spec {text!r}: angle_deg = {_fmt_number(params['angle_deg'])}: allowed -{MAX_ANGLE_DEG:g}"
+                        f" .. {MAX_ANGLE_DEG:g} (a hexagon repeats every 60 deg)")
+    if kind == "rows" and params["n_rows"] > MAX_GRAINS:
+        raise SpecError(f"spec {text!r}: n_rows = {params['n_rows']}: allowed 1 .. {MAX_GRAINS}")

@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 from skfem import MeshTri
 
 from cases import Layout
+from cases.geometry import HexagonIndex
 
 from .errors import FEMInputError
 
@@ -166,15 +167,10 @@ def _pslg(layout: Layout, sizes: dict):
     centres = layout.centres_mm()
     inr = layout.sizes_mm() / 2.0
 
+    grain_index = HexagonIndex(verts)     # a k-d tree: the check scales with the grain count (issue 21)
+
     def inside_any_grain(p) -> bool:
-        if not len(centres):
-            return False
-        for c, hv in zip(centres, verts):
-            if np.hypot(*(p - c)) > 0.6 * 2 * max(inr):
-                continue
-            if _point_in_convex(p, hv):
-                return True
-        return False
+        return bool(grain_index.containing(p)[0] >= 0)
 
     corner_id: dict[tuple[float, float], int] = {}
 

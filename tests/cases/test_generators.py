@@ -67,9 +67,12 @@ def test_uniform_beats_rows_on_spacing_for_90():
 
 def test_random_packing_error_is_clear():
     with pytest.raises(PackingError) as info:
-        gen.random(conc_pct=300, size_um=550, seed=0, max_attempts=256)
+        gen.random(conc_pct=175, size_um=550, seed=0, max_attempts=256)
     msg = str(info.value)
     assert "placed" in msg and "of" in msg and "lower the count or conc_pct" in msg
+    # above random sequential addition's jamming fraction the request is refused before any try
+    with pytest.raises(PackingError, match="jams at 0.547"):
+        gen.random(conc_pct=300, size_um=550, seed=0, max_attempts=256)
 
 
 def test_count_or_concentration_exactly_one():

@@ -107,7 +107,7 @@ def test_specimen_validation(kwargs, fragment):
 @pytest.mark.parametrize("kwargs, fragment", [
     (dict(x_mm=float("inf"), y_mm=1, size_um=5), "Grain.x_mm"),
     (dict(x_mm=1, y_mm=1, size_um=-5), "Grain.size_um = -5"),
-    (dict(x_mm=1, y_mm=1, size_um=5, props={"k": "strong"}), "Grain.props['k']"),
+    (dict(x_mm=1, y_mm=1, size_um=50, props={"k": "strong"}), "Grain.props['k']"),
 ])
 def test_grain_validation(kwargs, fragment):
     with pytest.raises(LayoutError) as info:

@@ -5,10 +5,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cases import ParsedSpec, SpecError, format_spec, get_layout, parse_spec
+from cases.layout import MAX_ANGLE_DEG, MAX_GRAINS, MIN_GRAIN_SIZE_UM
 from cases.spec import KINDS
 
 finite = st.floats(min_value=0.001, max_value=1e4, allow_nan=False, allow_infinity=False)
 small_int = st.integers(min_value=0, max_value=10_000)
+# the bounds a spec must keep (cases/layout.py): sizes, counts (a mix of up to four sizes), angles
+size = st.floats(min_value=MIN_GRAIN_SIZE_UM, max_value=1e4, allow_nan=False, allow_infinity=False)
+count = st.integers(min_value=0, max_value=MAX_GRAINS // 4)
+angle = st.floats(min_value=-MAX_ANGLE_DEG, max_value=MAX_ANGLE_DEG, allow_nan=False)
 
 
 @st.composite
@@ -17,7 +22,7 @@ def parsed_specs(draw):
     params = {}
     if kind in ("uniform", "random", "rows"):
         if draw(st.booleans()):
-            params["count"] = draw(small_int)
+            params["count"] = draw(count)
         else:
             params["conc_pct"] = draw(finite)
     if kind == "rows":
@@ -25,13 +30,14 @@ def parsed_specs(draw):
     if kind == "grit":
         params["h_um"] = draw(finite)
     if kind == "mix":
-        sizes = draw(st.lists(finite, min_size=1, max_size=4, unique=True))
-        params.update({float(s): draw(small_int) for s in sizes})
+        sizes = draw(st.lists(size, min_size=1, max_size=4, unique=True))
+        params.update({float(s): draw(count) for s in sizes})
     for key, typ in KINDS[kind].items():
         if key in params or key in ("count", "conc_pct", "n_rows", "h_um"):
             continue
         if draw(st.booleans()):
-            params[key] = draw(small_int) if typ == "integer" else draw(finite)
+            params[key] = (draw(small_int) if typ == "integer" else draw(size) if key == "size_um"
+                           else draw(angle) if key == "angle_deg" else draw(finite))
     return ParsedSpec(kind, params)
 
 
