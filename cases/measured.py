@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -43,6 +44,38 @@ QUANTITIES: dict[str, tuple[str, str]] = {
     "concentration_pct": ("%", "diamond concentration, 100 % = 25 vol %"),
     "l_total_mm": ("mm", "total diamond contact length as the paper reports it"),
 }
+
+
+#: quantity -> (lowest, highest, whether the ends are allowed): what a measured value can physically be.
+#: TRS, moduli, strengths, forces and stiffnesses are positive; D_TRS = (sigma0 - sigma) / sigma0 * 100 is
+#: at most 100 % (sigma >= 0), and below -100 % only if a segment were twice as strong as its matrix;
+#: Poisson's ratio of an isotropic solid lies in (-1, 0.5) (its bulk and shear moduli positive); a
+#: concentration of 400 % fills the section (100 % = 25 vol %)
+RANGES: dict[str, tuple[float, float, bool]] = {
+    "trs_mpa": (0.0, math.inf, False),
+    "d_trs_pct": (-100.0, 100.0, True),
+    "e_gpa": (0.0, math.inf, False),
+    "ucs_mpa": (0.0, math.inf, False),
+    "nu": (-1.0, 0.5, False),
+    "critical_force_n": (0.0, math.inf, False),
+    "peak_force_n": (0.0, math.inf, False),
+    "stiffness_n_per_mm": (0.0, math.inf, False),
+    "stiffness_as_printed": (0.0, math.inf, False),
+    "count": (0.0, math.inf, True),
+    "concentration_pct": (0.0, 400.0, True),
+    "l_total_mm": (0.0, math.inf, True),
+}
+
+
+def _in_range(quantity: str, value: float) -> bool:
+    lo, hi, closed = RANGES[quantity]
+    return lo <= value <= hi if closed else lo < value < hi
+
+
+def _range_text(quantity: str) -> str:
+    lo, hi, closed = RANGES[quantity]
+    left, right = ("[", "]") if closed else ("(", ")")
+    return f"{left}{lo:g}, {hi:g}{right} {QUANTITIES[quantity][0]}"
 
 
 @dataclass(frozen=True)
@@ -104,6 +137,11 @@ def _parse_rows(text: str, origin: str) -> list[Measurement]:
             raise MeasuredDataError(f"{where}, column 'value': {rec['value']!r} is not a number") from None
         if not math.isfinite(value):
             raise MeasuredDataError(f"{where}, column 'value': {rec['value']!r} must be finite")
+        if not _in_range(quantity, value):
+            raise MeasuredDataError(f"{where}, column 'value': {quantity} = {rec['value']}: allowed "
+                                    f"{_range_text(quantity)} ({QUANTITIES[quantity][1]})")
+        if quantity == "count" and not value.is_integer():
+            raise MeasuredDataError(f"{where}, column 'value': count = {rec['value']}: allowed a whole number")
         std = None
         if rec["std"]:
             try:
@@ -124,6 +162,24 @@ def _parse_rows(text: str, origin: str) -> list[Measurement]:
             if n < 1:
                 raise MeasuredDataError(f"{where}, column 'n': {n}: must be >= 1, or empty when not reported")
         out.append(Measurement(case, quantity, value, std, n, rec["note"], where))
+    for text in duplicate_means(out):
+        warnings.warn(text, stacklevel=3)
+    return out
+
+
+def duplicate_means(rows: list[Measurement]) -> list[str]:
+    """Messages for a case and quantity with more than one mean (rows with n > 1): several specimens of a
+    case are data, two means of one case are one result reported twice or two batches to tell apart."""
+    seen: dict[tuple[str, str], Measurement] = {}
+    out = []
+    for r in rows:
+        if r.n is None or r.n < 2:
+            continue
+        first = seen.setdefault((r.case, r.quantity), r)
+        if first is not r:
+            out.append(f"{r.source}: a second mean of {r.quantity} for case {r.case!r} (n = {r.n}; the first at "
+                       f"{first.source}, n = {first.n}); both are kept as separate rows: merge them or name the "
+                       f"batches as different cases")
     return out
 
 

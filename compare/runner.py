@@ -9,6 +9,11 @@ the hash its records carry. Rerunning with the same inputs (layout, test,
 resolution, seed and parameter content) returns the record already on disk
 instead of recomputing (records are written atomically, so a record on disk is a
 finished one); ``force=True`` recomputes.
+
+A run into ``out_dir`` holds the folder for its whole length and writes its
+outputs there as one set (:mod:`cases.outdir`: a lock, a staging folder, a
+journalled commit), so a second run into the same folder is refused and an
+interrupted ``force`` leaves the old complete set or a marked-incomplete one.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import importlib
 from pathlib import Path
 
 from cases import CasesError, Layout, ResultRecord, get_layout
+from cases import outdir
 from cases.result import RESOLUTIONS, SOLVERS, TESTS
 
 RESULT_FILE = "result.json"
@@ -46,7 +52,7 @@ def finished_record(out_dir: Path, layout: Layout, solver: str, test: str, resol
     """The record in out_dir if it was made from exactly these inputs (layout, solver, test,
     resolution, seed and the content of the parameters), else None."""
     path = Path(out_dir) / RESULT_FILE
-    if not path.is_file():
+    if not path.is_file() or outdir.is_incomplete(out_dir):
         return None
     try:
         rec = ResultRecord.load(path)
@@ -64,14 +70,19 @@ def run_case(case: str | Layout, solver: str, test: str = "bend", resolution: st
     check_run_args(test, resolution, seed)
     layout = case if isinstance(case, Layout) else get_layout(case)
     api = solver_api(solver)
-    if out_dir is not None and not force:
-        # the hash of the parameters' content, so a recalibrated default file is not mistaken for the old one
-        rec = finished_record(Path(out_dir), layout, solver, test, resolution, seed,
-                              api.params_hash(params, resolution))
-        if rec is not None:
-            return rec, True
-    rec = api.run(layout, test=test, resolution=resolution, seed=seed, params=params,
-                  out_dir=out_dir, progress=progress, vtk=vtk)
-    if out_dir is not None:
-        rec.save(Path(out_dir) / RESULT_FILE)
+    if out_dir is None:
+        return api.run(layout, test=test, resolution=resolution, seed=seed, params=params, out_dir=None,
+                       progress=progress, vtk=vtk), False
+    with outdir.writer(out_dir) as out:        # one writer; an interrupted commit finished first
+        if not force:
+            # the hash of the parameters' content, so a recalibrated default file is not mistaken for the old one
+            rec = finished_record(Path(out_dir), layout, solver, test, resolution, seed,
+                                  api.params_hash(params, resolution))
+            if rec is not None:
+                return rec, True
+        staging = out.begin()
+        rec = api.run(layout, test=test, resolution=resolution, seed=seed, params=params,
+                      out_dir=staging, progress=progress, vtk=vtk)
+        rec.save(staging / RESULT_FILE)
+        out.commit()
     return rec, False

@@ -21,6 +21,7 @@ from pathlib import Path
 from cases import Layout, ResultRecord, get_layout
 
 from . import params as P
+from .packing import RESOLUTIONS as PACKING_LEVELS
 from .packing import check_resolution
 
 TESTS = ("bend", "compression", "grit_shear")
@@ -55,6 +56,8 @@ def _check_inputs(layout, test, resolution, seed, params, grain_model):
     if test == "grit_shear" and (len(layout.grains) != 1 or not layout.allow_surface_cut):
         raise ValueError(f"test = 'grit_shear' needs a grit layout (one exposed grain, e.g. 'grit-h230'); "
                          f"got {layout.name!r} with {len(layout.grains)} grains")
+    disc_mm = 2.0 * PACKING_LEVELS[resolution]["mean_radius_mm"]
+    layout.check_resolvable(disc_mm, f"the DEM at {resolution} (discs of {disc_mm:g} mm mean diameter, dem/packing.py)")
     if test == "compression" and layout.grains:
         raise ValueError(f"test = 'compression' runs on the matrix only (layout 'matrix'); "
                          f"got {layout.name!r} with {len(layout.grains)} grains")

@@ -48,6 +48,8 @@ def _check(layout, test, resolution, seed):
         raise FEMInputError(f"test = 'grit_shear' needs a grit layout (one exposed grain); got {layout.name!r}")
     if test == "bend" and layout.allow_surface_cut:
         raise FEMInputError(f"test = 'bend' needs a bend layout; {layout.name!r} is a grit block")
+    h = RESOLUTIONS[resolution]["h_grain"]
+    layout.check_resolvable(h, f"the FEM at {resolution} (elements of {h:g} mm at grains, fem/mesh.py)")
     return layout
 
 

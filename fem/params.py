@@ -35,11 +35,24 @@ REQUIRED = {
     "contact": ("penalty_factor",),
 }
 
+#: groups and fields a file may hold beside REQUIRED (free-form ``provenance``); anything else is refused,
+#: as the DEM's parameter files refuse it (a misspelt ``ft_mpaa`` must not leave ``ft_mpa`` at a default)
+OPTIONAL_GROUPS = ("provenance",)
+
 
 def validate(params: dict, where: str = "params") -> dict:
-    """Check every required field is a finite positive number (nu in [0, 0.5)); return a copy."""
+    """Check every required field is a finite positive number (nu in [0, 0.5)) and no group or field is
+    unknown; return a copy."""
     if not isinstance(params, dict):
         raise FEMInputError(f"{where}: expected a dict or a JSON file path, got {type(params).__name__}")
+    unknown = sorted(set(params) - set(REQUIRED) - set(OPTIONAL_GROUPS))
+    if unknown:
+        raise FEMInputError(f"{where}: unknown group(s) {unknown}; allowed {list(REQUIRED) + list(OPTIONAL_GROUPS)}")
+    for group, names in REQUIRED.items():
+        extra = sorted(set(params.get(group) or {}) - set(names)) if isinstance(params.get(group), dict) else []
+        if extra:
+            raise FEMInputError(f"{where}: unknown field(s) {[f'{group}.{e}' for e in extra]}; allowed in "
+                                f"{group}: {list(names)}")
     for group, names in REQUIRED.items():
         if group not in params or not isinstance(params[group], dict):
             raise FEMInputError(f"{where}: missing group {group!r}; required groups {list(REQUIRED)}")

@@ -49,7 +49,8 @@ def test_show_text(capsys):
 @pytest.mark.parametrize("argv, fragment", [
     (["cases", "show", "conc-33"], "case 'conc-33': not in the catalogue"),
     (["cases", "show", "random:count=3,sise_um=5"], "unknown key 'sise_um'"),
-    (["cases", "show", "random:conc_pct=300,size_um=550"], "placed"),
+    (["cases", "show", "random:conc_pct=300,size_um=550"], "jams at 0.547"),
+        (["cases", "show", "random:conc_pct=175,size_um=550"], "placed"),
     (["measured", "/no/such.csv"], "no such file"),
     (["compare", "--packings", "0"], "--packings = 0: allowed an integer >= 1"),
 ])
