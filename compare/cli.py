@@ -142,6 +142,7 @@ def cmd_run(args) -> int:
 def cmd_sweep(args) -> int:
     from .sweep import sweep
 
+    _out_folder(args)
     items = sweep(args.cases, args.solver, args.out, test=args.test, resolution=args.resolution,
                   seeds=tuple(args.seed), workers=args.workers, scheduler=args.scheduler, force=args.force,
                   progress=not args.quiet)
@@ -167,6 +168,7 @@ COMPARE_PACKINGS = {"coarse": 3, "default": 3}
 def cmd_compare(args) -> int:
     from .crosscheck import crosscheck, format_crosscheck
 
+    _out_folder(args)
     solvers = tuple(args.solver or ("dem", "fem"))
     packings = args.packings if args.packings is not None else COMPARE_PACKINGS.get(args.resolution, 1)
     if packings < 1:
@@ -197,6 +199,7 @@ def cmd_compare(args) -> int:
 def cmd_grit(args) -> int:
     from .grit import format_grit, grit_check
 
+    _out_folder(args)
     g = grit_check(solvers=tuple(args.solver or ("dem", "fem")), resolution=args.resolution, out_root=args.out,
                    workers=args.workers, progress=not args.quiet)
     if args.json:
@@ -232,6 +235,31 @@ def cmd_calibrate(args) -> int:
 
 
 # ------------------------------------------------------------------ parser
+#: the most local worker processes a command may start: more than the cores only queue behind each other
+MAX_WORKERS_PER_CORE = 4
+
+
+def _workers(text: str) -> int:
+    """``--workers N``: an integer 1 .. 4 x the cores (0 and negative numbers are refused, not read as 1)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; allowed 1 .. "
+                                         f"{MAX_WORKERS_PER_CORE * (os.cpu_count() or 1)}") from None
+    top = MAX_WORKERS_PER_CORE * (os.cpu_count() or 1)
+    if not 1 <= n <= top:
+        raise argparse.ArgumentTypeError(f"{n}: allowed 1 .. {top} ({MAX_WORKERS_PER_CORE} x the "
+                                         f"{os.cpu_count() or 1} cores of this machine)")
+    return n
+
+
+def _out_folder(args) -> None:
+    """Refuse an --out that is (or lies under) a file, before any work."""
+    from cases.outdir import check_out_dir
+
+    check_out_dir(args.out)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dtrs",
@@ -296,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_sweep.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_sweep.add_argument("--seed", type=int, action="append", default=None, help="repeatable; default 0")
     p_sweep.add_argument("--out", metavar="DIR", required=True)
-    p_sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
+    p_sweep.add_argument("--workers", type=_workers, default=None, help="local worker processes (default 1)")
     p_sweep.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler to use instead of a local cluster")
     p_sweep.add_argument("--force", action="store_true")
     p_sweep.add_argument("--quiet", action="store_true")
@@ -318,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="run the DEM on N packings (seeds 0 .. N-1) and report means and their spread; "
                             "the FEM runs once. Default 3 at coarse and default (one packing is one draw: the "
                             "matrix bar's TRS scatters by about +-26 %% between packings), 1 at fine")
-    p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p_cmp.add_argument("--workers", type=_workers, default=2, help="local worker processes (default 2)")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
     p_cmp.add_argument("--quiet", action="store_true")
@@ -333,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_grit.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_grit.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_grit.add_argument("--out", metavar="DIR", default="out/grit", help="default: out/grit")
-    p_grit.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p_grit.add_argument("--workers", type=_workers, default=2, help="local worker processes (default 2)")
     p_grit.add_argument("--quiet", action="store_true")
     p_grit.add_argument("--json", action="store_true")
     p_grit.set_defaults(func=cmd_grit)
@@ -356,7 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_cal.add_argument("--packings", type=int, default=None, metavar="N",
                        help="dem: fit the matrix bar's E and TRS on the mean over N packings (default: as the "
                             "shipped file, 3 at coarse, 1 at default and fine)")
-    p_cal.add_argument("--workers", type=int, default=None, metavar="N",
+    p_cal.add_argument("--workers", type=_workers, default=None, metavar="N",
                        help="dem: run the independent runs (packings, grit packings) side by side on a dask "
                             "LocalCluster of N single-thread processes (default: one process)")
     p_cal.add_argument("--scheduler", default=None, metavar="ADDR",
@@ -375,7 +403,9 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "resolution", None) is None and args.command == "calibrate":
         args.resolution = ["coarse"]
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()              # a closed pipe shows here, inside the handlers below
+        return code
     except (CasesError, ValueError) as exc:  # bad input, caught before expensive work
         if os.environ.get("DTRS_DEBUG"):
             raise
@@ -389,9 +419,33 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         if os.environ.get("DTRS_DEBUG"):
             raise
-        print("dtrs: interrupted. Finished results are kept; a DEM run in progress saved a checkpoint at most "
-              "5 minutes old (DTRS_CHECKPOINT_S): rerun the same command to go on from there.", file=sys.stderr)
+        print(_interrupt_message(args), file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (``dtrs cases show ... | head``): no traceback, and none at exit either
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141                      # 128 + SIGPIPE, what a shell reports for a writer killed by it
+
+
+def _interrupt_message(args) -> str:
+    """What an interrupt leaves, for the command that was running: only a DEM run keeps a checkpoint."""
+    solvers = getattr(args, "solver", None)
+    solvers = [solvers] if isinstance(solvers, str) else list(solvers or ())
+    if args.command in ("compare", "grit") and not solvers:
+        solvers = ["dem", "fem"]
+    if args.command == "calibrate":
+        solvers = [args.solver]
+    text = "dtrs: interrupted. Finished results are kept (each run's folder holds its complete old or new set); "
+    if "dem" in solvers:
+        text += ("a DEM run in progress saved a checkpoint at most 5 minutes old (DTRS_CHECKPOINT_S)"
+                 + ("; an FEM run in progress is lost (the FEM keeps no checkpoint)" if "fem" in solvers else "")
+                 + ": rerun the same command to go on from there.")
+    elif "fem" in solvers:
+        text += "an FEM run in progress is lost (the FEM keeps no checkpoint): rerun the same command to compute it."
+    else:
+        text += "rerun the same command to go on."
+    return text
 
 
 if __name__ == "__main__":  # pragma: no cover

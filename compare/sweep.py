@@ -76,6 +76,9 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
     """
     from dask.distributed import Client, LocalCluster, as_completed
 
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        # 0 once ran one worker silently and -1 hung in LocalCluster
+        raise ValueError(f"workers = {workers!r}: allowed an integer >= 1 (or None: one)")
     cases = expand_cases(cases)
     if isinstance(seeds, dict):
         missing = [sv for sv in solvers if sv not in seeds]
@@ -105,8 +108,9 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
                 jobs.append((solver, case, test, resolution, seed, params.get(solver), d, force))
     cluster = None
     if scheduler is None:
+        # dask's scratch space inside the out tree, not the system's temp folder (docs/reliability.md)
         cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=processes,
-                               dashboard_address=None)
+                               dashboard_address=None, local_directory=str(out_root / ".dask-scratch"))
         client = Client(cluster)
     else:
         client = Client(scheduler)

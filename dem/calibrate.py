@@ -662,8 +662,10 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             # on a loaded machine for longer than dask's default 5 minutes would be restarted and its run
             # begun again from its last checkpoint (seen on this 2-core machine with SIGSTOPped workers)
             with dask.config.set({"distributed.scheduler.worker-ttl": None}):
+                # dask's scratch space beside the run cache (or the parameter file), not the system's temp folder
+                scratch = (run_cache if run_cache is not None else Path(out_path).resolve().parent) / ".dask-scratch"
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+                                       dashboard_address=None, local_directory=str(scratch))
             client = Client(cluster)
         else:
             client = Client(scheduler)

@@ -1,0 +1,269 @@
+"""Issue 21: bad input exits 2 in bounded time, one writer per --out, a consistent folder after any interrupt.
+
+Each test reproduces a defect the issue found (a hang, a traceback, two writers, a mixed folder) and
+holds its mend. The CLI runs in subprocesses with a timeout, so a hang fails the test instead of
+stalling the suite.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cases import ResultRecord, get_layout
+from cases import outdir
+from compare import runner
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_NUM_THREADS": "1"}
+CLI = [sys.executable, "-m", "compare.cli"]
+
+
+def _cli_all(argvs, timeout_s=60.0):
+    """Run several CLI calls side by side; (rc, stdout, stderr, seconds) each, killed at ``timeout_s``."""
+    procs = [(subprocess.Popen(CLI + a, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True), time.perf_counter()) for a in argvs]
+    out = []
+    for p, t0 in procs:
+        try:
+            so, se = p.communicate(timeout=max(1.0, timeout_s - (time.perf_counter() - t0)))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            so, se = p.communicate()
+            out.append((None, so, se, time.perf_counter() - t0))
+            continue
+        out.append((p.returncode, so, se, time.perf_counter() - t0))
+    return out
+
+
+# the issue's commands, each with what the message must name
+REFUSED = [
+    (["cases", "show", "random:count=100000,size_um=50"], "count = 100000: allowed at most MAX_GRAINS = 1000"),
+    (["cases", "show", "random:conc_pct=50,size_um=5"], "size_um = 5: allowed >= MIN_GRAIN_SIZE_UM = 10"),
+    (["cases", "show", "random:conc_pct=50,size_um=1e-3"], "size_um = 0.001: allowed >="),
+    (["cases", "show", "random:conc_pct=50,size_um=1e-9"], "size_um = 1e-09: allowed >="),
+    (["cases", "show", "random:conc_pct=50,size_um=10000"], "size_um = 10000: a grain wider than"),
+    (["cases", "show", "random:count=5,,seed=1"], "item 2 is empty"),
+    (["cases", "show", "uniform:count=5,angle_deg=1e308"], "angle_deg = 1e+308: allowed -360 .. 360"),
+    (["cases", "show", "random:conc_pct=0.1,size_um=550"], "rounds to 0 grains"),
+    (["sweep", "matrix", "--solver", "fem", "--workers", "-1", "--out", "{tmp}/s"], "--workers: -1: allowed 1 .."),
+    (["sweep", "matrix", "--solver", "fem", "--workers", "0", "--out", "{tmp}/s"], "--workers: 0: allowed 1 .."),
+    (["run", "matrix", "--solver", "fem", "--out", "{tmp}/a_file"], "exists and is not a folder"),
+    (["sweep", "matrix", "--solver", "fem", "--out", "{tmp}/a_file"], "exists and is not a folder"),
+]
+
+
+def test_the_issues_inputs_exit_2_with_a_message_in_bounded_time(tmp_path):
+    """Before: the first two and the --workers -1 sweep hung, 1e-3 / 1e-9 ended in OverflowError /
+    MemoryError, 10000 um gave 0 grains with exit 0, ',,' and 1e308 passed, --workers 0 ran one worker,
+    an --out naming a file ended in FileExistsError. Now each exits 2 naming field, value and what is
+    allowed, and writes nothing (the sweep's folder is never made)."""
+    (tmp_path / "a_file").write_text("not a folder")
+    argvs = [[a.format(tmp=tmp_path) for a in argv] for argv, _ in REFUSED]
+    results = _cli_all(argvs, timeout_s=90.0)
+    for (argv, fragment), (rc, so, se, secs) in zip(REFUSED, results):
+        assert rc == 2, (argv, rc, se[-400:])
+        assert fragment in se, (argv, se)
+        assert "Traceback" not in se and so == "", argv
+        # bounded: the process start (imports) and the check; a hang was killed at 90 s
+        assert secs < 60, (argv, secs)
+    assert not (tmp_path / "s").exists()
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    """``dtrs cases | head -1``: before, a BrokenPipeError traceback. The reader closes at once."""
+    p = subprocess.Popen(CLI + ["cases"], cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    _, err = p.communicate(timeout=60)
+    assert b"Traceback" not in err and b"BrokenPipe" not in err, err
+    assert p.returncode in (0, 141)
+
+
+# ----------------------------------------------------------------- one writer
+def test_a_second_writer_is_refused_and_a_dead_ones_lock_is_taken_over(tmp_path, capsys):
+    out = tmp_path / "run"
+    with outdir.writer(out):
+        # another process: the CLI refuses at once (before: both computed in full, overwriting frames)
+        ((rc, so, se, secs),) = _cli_all([["run", "matrix", "--solver", "fem", "--quiet", "--out", str(out)]])
+        assert rc == 2 and "another dtrs run is writing there (pid " + str(os.getpid()) in se, se
+        # and in this process too (the lock is per open file, not per process)
+        with pytest.raises(outdir.OutputBusyError, match="another dtrs run is writing there"):
+            with outdir.writer(out):
+                pass
+    assert not (out / "result.json").exists()
+    # a lock file a killed run left: its pid is gone, the kernel dropped its flock; the next run takes it
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    import socket
+    (out / outdir.LOCK_FILE).write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname(),
+                                                     "since_utc": "then"}))
+    with outdir.writer(out):
+        pass
+    assert f"the lock of pid {dead.pid} (no longer running) was stale; taken over" in capsys.readouterr().err
+
+
+# ------------------------------------------------------ consistent after a kill
+class _Interrupt(BaseException):
+    pass
+
+
+def _fake_api(frames: int, stop_after_frame: int | None = None, tag: str = "new"):
+    """A solver whose run writes ``frames`` VTK frames and a .pvd as the FEM's writer does (one .vtu per
+    step, the .pvd rewritten after each), then returns a record; optionally interrupted after a frame."""
+    class Api:
+        @staticmethod
+        def params_hash(params, resolution):
+            return "p"
+
+        @staticmethod
+        def run(layout, test, resolution, seed, params, out_dir, progress, vtk):
+            d = Path(out_dir)
+            names = []
+            for k in range(frames):
+                names.append(f"fem_{k:04d}.vtu")
+                (d / names[-1]).write_text(f"{tag} frame {k}")
+                rows = "".join(f'<DataSet timestep="{j}" part="0" file="{n}"/>\n' for j, n in enumerate(names))
+                (d / "fem.pvd").write_text(f"<VTKFile><Collection>\n{rows}</Collection></VTKFile>\n")
+                if stop_after_frame is not None and k == stop_after_frame:
+                    raise _Interrupt
+            return ResultRecord(test="bend", solver="fem", case=layout.label, resolution=resolution,
+                                layout_hash=layout.content_hash(), thickness_mm=12.0, seed=seed, params_hash="p",
+                                extra={"tag": tag})
+    return Api
+
+
+def _state(out: Path) -> dict:
+    return {p.name: p.read_text() for p in sorted(out.iterdir()) if p.is_file() and not p.name.startswith(".")}
+
+
+def _consistent(out: Path) -> None:
+    """The .pvd lists exactly the frames in the folder, all of one run, the run result.json names."""
+    files = _state(out)
+    tag = json.loads(files["result.json"])["extra"]["tag"]
+    listed = outdir._pvd_files(out / "fem.pvd")
+    assert listed == {n for n in files if n.endswith(".vtu")}
+    assert all(files[n].startswith(tag) for n in listed)
+
+
+def test_an_interrupted_force_leaves_the_old_set_or_a_marked_incomplete_one(tmp_path, monkeypatch):
+    """Before: an interrupted --force left the old result.json beside a .pvd of 2 of 22 frames and a mix
+    of old and new .vtu files, and the next plain run reused that result and never repaired the VTK."""
+    out = tmp_path / "case"
+    layout = get_layout("matrix")
+    monkeypatch.setattr(runner, "solver_api", lambda s: _fake_api(22, tag="old"))
+    runner.run_case(layout, "fem", out_dir=out, progress=False)
+    _consistent(out)
+    old = _state(out)
+
+    # 1. killed while computing (after 2 of 22 frames): the folder keeps the old complete set
+    monkeypatch.setattr(runner, "solver_api", lambda s: _fake_api(22, stop_after_frame=1))
+    with pytest.raises(_Interrupt):
+        runner.run_case(layout, "fem", out_dir=out, force=True, progress=False)
+    assert _state(out) == old and not outdir.is_incomplete(out)
+    rec, reused = runner.run_case(layout, "fem", out_dir=out, progress=False)     # a plain rerun reuses it
+    assert reused and rec.extra["tag"] == "old"
+
+    # 2. killed in the middle of the commit (after 5 of the moves): marked incomplete, never reused;
+    #    the next plain run finishes the commit first and then finds the new set complete
+    monkeypatch.setattr(runner, "solver_api", lambda s: _fake_api(22))
+    real_replace, moves = os.replace, {"n": 0}
+
+    def replace(src, dst):
+        moves["n"] += 1
+        if moves["n"] == 6 and Path(src).parent.name == outdir.STAGING_DIR:
+            raise _Interrupt
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(outdir.os, "replace", replace)
+    with pytest.raises(_Interrupt):
+        runner.run_case(layout, "fem", out_dir=out, force=True, progress=False)
+    monkeypatch.setattr(outdir.os, "replace", real_replace)
+    assert outdir.is_incomplete(out)
+    assert not (out / "result.json").exists()               # no old record beside the new frames
+    assert runner.finished_record(out, layout, "fem", "bend", "coarse", 0, "p") is None
+    rec, reused = runner.run_case(layout, "fem", out_dir=out, progress=False)
+    assert reused and rec.extra["tag"] == "new" and not outdir.is_incomplete(out)
+    _consistent(out)
+    assert not (out / outdir.STAGING_DIR).exists()
+
+
+@pytest.mark.slow
+def test_sigint_to_a_running_fem_sweep_with_force_keeps_the_old_set(tmp_path):
+    """A real SIGINT to ``dtrs sweep matrix --solver fem --force`` while its run writes frames: exit 130
+    with the FEM's own message (before: it spoke of DEM checkpoints), and the case folder holds its old
+    complete set byte for byte (before: old result.json, a .pvd of the new frames, a mix of .vtu)."""
+    case = tmp_path / "fem" / "matrix"
+    case.mkdir(parents=True)
+    old = {"result.json": "{}", "fem.pvd": '<VTKFile><Collection>\n<DataSet timestep="0" part="0" '
+                                          'file="fem_0000.vtu"/>\n</Collection></VTKFile>\n', "fem_0000.vtu": "old"}
+    for name, text in old.items():
+        (case / name).write_text(text)
+    p = subprocess.Popen(CLI + ["sweep", "matrix", "--solver", "fem", "--force", "--quiet", "--out", str(tmp_path)],
+                         cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    staged = case / outdir.STAGING_DIR / "fem_0001.vtu"
+    t0 = time.perf_counter()
+    while not staged.exists() and p.poll() is None and time.perf_counter() - t0 < 120:
+        time.sleep(0.1)
+    assert staged.exists(), "the run never wrote its second frame"
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err[-600:]
+    assert "an FEM run in progress is lost (the FEM keeps no checkpoint)" in err and "DEM" not in err
+    assert _state(case) == old and not outdir.is_incomplete(case)
+
+
+def test_the_interrupt_message_names_what_each_command_keeps():
+    from compare.cli import _interrupt_message, build_parser
+
+    def msg(*argv):
+        return _interrupt_message(build_parser().parse_args(list(argv)))
+
+    assert "DEM" not in msg("sweep", "matrix", "--solver", "fem", "--out", "x")
+    assert "DEM" not in msg("run", "matrix", "--solver", "fem", "--out", "x")
+    assert "checkpoint at most 5 minutes old" in msg("run", "matrix", "--solver", "dem", "--out", "x")
+    both = msg("compare")
+    assert "DEM run in progress saved a checkpoint" in both and "FEM run in progress is lost" in both
+
+
+def test_sweep_refuses_workers_below_one_before_starting_a_cluster(tmp_path):
+    from compare.sweep import sweep
+
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match=f"workers = {bad!r}: allowed an integer >= 1"):
+            sweep(["matrix"], ["fem"], tmp_path, workers=bad)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fem_params_with_an_unknown_key_are_refused(tmp_path):
+    """A misspelt ft_mpaa was ignored (ft_mpa kept its value) where the DEM refuses it."""
+    from fem import params as fp
+
+    doc = json.loads(fp.DEFAULT_PATH.read_text())
+    doc["matrix"]["ft_mpaa"] = 900.0
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"unknown field\(s\) \['matrix.ft_mpaa'\]; allowed in matrix"):
+        fp.load(path)
+    doc["matrix"].pop("ft_mpaa")
+    doc["thermal"] = {}
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"unknown group\(s\) \['thermal'\]"):
+        fp.load(path)
+
+
+def test_dask_scratch_goes_inside_the_out_tree(tmp_path):
+    """A sweep's dask workers keep their scratch space under OUT/.dask-scratch, not the system temp folder."""
+    from compare.sweep import sweep
+
+    def fake_run(case, solver, **kw):       # (dask copies the task: its answer comes back as the error text)
+        from distributed import get_worker
+        raise RuntimeError(get_worker().local_directory)
+
+    (item,) = sweep(["matrix"], ["fem"], tmp_path, run=fake_run, progress=False, processes=False)
+    scratch = Path(item.error.removeprefix("RuntimeError: "))
+    assert scratch.resolve().is_relative_to((tmp_path / ".dask-scratch").resolve()), item.error
