@@ -1,21 +1,21 @@
 """FEM benchmark: assembly and solve time per load step, the sparse solvers compared, whole bend runs.
 
-    .venv/bin/python bench/fem_bench.py [--resolutions coarse,default] [--case conc-50]
-        [--runs coarse/auto,coarse/superlu,default/auto] [--out bench/fem_bench.json] [--no-run]
+    PYTHONPATH=$PWD python bench/fem_bench.py [--resolutions coarse,default] [--case conc-50]
+        [--runs coarse/pardiso,coarse/qdldl,...] [--out bench/fem_bench.json] [--no-run] [--amg]
 
 Part 1 (every resolution): one Newton system K_ff du = -r of the bend model at
-an early load step, factorised and solved by each backend that imports here --
-scipy SuperLU (fem's options and scipy's defaults), CHOLMOD (scikit-sparse;
-numeric factorisation with the symbolic analysis reused, as fem does, and
-from scratch), PARDISO (pypardiso) and smoothed-aggregation AMG + CG (pyamg)
--- with the solution's difference from SuperLU's. CHOLMOD is timed as fem runs it, under
-:func:`fem.linsolve.solver_threads` (one thread in its OpenMP regions and in the
-OpenBLAS it calls), and once without that cap. Part 2: whole bend runs of
-the case per resolution and solver backend (``--runs level/solver,...``): wall time, steps, factorisations, assembly and solve
-time per step, peak force and stiffness (so a backend's effect on the
-results is seen beside its speed). Timings on a shared 2-core machine are
-noisy: each piece of part 1 is repeated and the minimum kept; the load
-average is recorded.
+an early load step, factorised and solved by each backend of :mod:`fem.linsolve`
+that imports here (PARDISO from the mkl wheel, CHOLMOD from an apt SuiteSparse,
+QDLDL from its wheel, SuperLU from scipy), as fem runs it: the first
+factorisation with the symbolic analysis, then the numeric refactorisation of
+the same pattern (what each later load step pays), the back-solve, and the
+solution's difference from SuperLU's; SuperLU with scipy's default options
+beside; CHOLMOD once more without the thread cap; ``--amg``: pyamg SA + CG.
+Part 2: whole bend runs of the case per resolution and backend
+(``--runs level/solver,...``): wall time, steps, factorisations, assembly and
+solve time per step, peak force and stiffness (a backend changes the cost,
+not the result). Timings on a shared 2-core machine are noisy: each piece of
+part 1 is repeated and the minimum kept; the load average is recorded.
 """
 
 from __future__ import annotations
@@ -46,67 +46,60 @@ def best_of(fn, repeat=3):
     return min(ts), out
 
 
-def solver_table(kff, rhs):
-    from fem.linsolve import available
+def solver_table(kff, rhs, amg: bool = False):
+    """Each installed backend of :mod:`fem.linsolve` on one Newton system, as fem runs it: the first
+    factorisation (with the symbolic analysis), then the numeric refactorisation of the same pattern
+    (what every later load step costs), the back-solve, and the solution's difference from SuperLU's.
+    CHOLMOD is also timed without the thread cap; ``amg``: smoothed-aggregation AMG + CG (pyamg)."""
+    from fem.linsolve import AUTO_ORDER, PACKAGES, Solver, available
 
     rows = {}
     kff = kff.tocsc()
     t, lu = best_of(lambda: spla.splu(kff, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}))
     ref = lu.solve(rhs)
-    rows["superlu_mmd_symmetric"] = {"factor_s": t, "solve_s": best_of(lambda: lu.solve(rhs))[0]}
     t, lu2 = best_of(lambda: spla.splu(kff), repeat=1)
-    rows["superlu_default"] = {"factor_s": t, "solve_s": best_of(lambda: lu2.solve(rhs))[0],
-                               "rel_diff": float(np.linalg.norm(lu2.solve(rhs) - ref) / np.linalg.norm(ref))}
+    rows["superlu_scipy_default_options"] = {
+        "factor_s": t, "rel_diff": float(np.linalg.norm(lu2.solve(rhs) - ref) / np.linalg.norm(ref))}
     have = available()
+    for name in AUTO_ORDER:
+        if not have[name]:
+            rows[name] = f"not installed ({PACKAGES[name]})"
+            continue
+        s = Solver(name)
+        t0 = time.perf_counter()
+        s.factorize(kff)
+        t_first = time.perf_counter() - t0
+        t_num, fac = best_of(lambda: s.factorize(kff))
+        x = fac(rhs)
+        rows[name] = {"first_factor_s": t_first, "factor_s": t_num, "solve_s": best_of(lambda: fac(rhs))[0],
+                      "fallbacks_to_superlu": s.fallbacks,
+                      "rel_diff": float(np.linalg.norm(x - ref) / np.linalg.norm(ref))}
     if have["cholmod"]:
         import warnings
 
-        from sksparse.cholmod import analyze, cholesky
+        from sksparse.cholmod import analyze
 
-        from fem.linsolve import CHOLMOD_THREADS, Solver, solver_threads
-
-        Solver("cholmod")  # finds the OpenMP and OpenBLAS runtimes sksparse loaded
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            with solver_threads():
-                t_full, _ = best_of(lambda: cholesky(kff))
-                an = analyze(kff, mode="supernodal")
-                t, fac = best_of(lambda: an.cholesky(kff))
-                x = fac(rhs)
-                t_sol = best_of(lambda: fac(rhs))[0]
-            # the same without the cap: CHOLMOD's compiled-in num_threads(4) OpenMP regions and the
-            # OpenBLAS's own thread count (docs/fem.md, Speed)
+            an = analyze(kff, mode="supernodal")
+            # without the cap: CHOLMOD's compiled-in num_threads(4) OpenMP regions and the OpenBLAS's own
+            # thread count (docs/fem.md, Speed)
             t_free, fac_free = best_of(lambda: an.cholesky(kff))
-            t_sol_free = best_of(lambda: fac_free(rhs))[0]
-        rows["cholmod"] = {"factor_s": t, "factor_with_analysis_s": t_full, "solve_s": t_sol,
-                           "threads": CHOLMOD_THREADS, "factor_s_uncapped_threads": t_free,
-                           "solve_s_uncapped_threads": t_sol_free, "factor_nnz": int(fac.L().nnz),
-                           "rel_diff": float(np.linalg.norm(x - ref) / np.linalg.norm(ref))}
-    else:
-        rows["cholmod"] = "not installed (apt libsuitesparse-dev; pip install scikit-sparse)"
-    if have["pardiso"]:
-        import pypardiso
+        rows["cholmod"]["factor_s_uncapped_threads"] = t_free
+        rows["cholmod"]["factor_nnz"] = int(fac_free.L().nnz)
+    if amg:
+        try:
+            import pyamg
 
-        kr = kff.tocsr()
-        ps = pypardiso.PyPardisoSolver()
-        t, _ = best_of(lambda: ps.factorize(kr))
-        x = ps.solve(kr, rhs)
-        rows["pardiso"] = {"factor_s": t, "solve_s": best_of(lambda: ps.solve(kr, rhs))[0],
-                           "rel_diff": float(np.linalg.norm(x - ref) / np.linalg.norm(ref))}
-    else:
-        rows["pardiso"] = "not installed (pip install pypardiso)"
-    try:
-        import pyamg
+            def run_amg():
+                ml = pyamg.smoothed_aggregation_solver(kff.tocsr(), B=None)
+                return ml.solve(rhs, tol=1e-10, accel="cg", maxiter=500)
 
-        def amg():
-            ml = pyamg.smoothed_aggregation_solver(kff.tocsr(), B=None)
-            return ml.solve(rhs, tol=1e-10, accel="cg", maxiter=500)
-
-        t, x = best_of(amg, repeat=1)
-        rows["pyamg_cg"] = {"setup_plus_solve_s": t,
-                            "rel_diff": float(np.linalg.norm(x - ref) / np.linalg.norm(ref))}
-    except ImportError:
-        rows["pyamg_cg"] = "not installed (pip install pyamg)"
+            t, x = best_of(run_amg, repeat=1)
+            rows["pyamg_cg"] = {"setup_plus_solve_s": t,
+                                "rel_diff": float(np.linalg.norm(x - ref) / np.linalg.norm(ref))}
+        except ImportError:
+            rows["pyamg_cg"] = "not installed (pip install pyamg)"
     return rows
 
 
@@ -143,10 +136,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolutions", default="coarse,default", help="levels of part 1 (one Newton system)")
     ap.add_argument("--case", default="conc-50")
-    ap.add_argument("--runs", default="coarse/auto,coarse/superlu,default/auto",
+    ap.add_argument("--runs", default="coarse/pardiso,coarse/qdldl,coarse/superlu,default/pardiso,default/qdldl",
                     help="whole bend runs of part 2: level/solver pairs")
     ap.add_argument("--out", default="bench/fem_bench.json")
     ap.add_argument("--no-run", action="store_true", help="skip part 2")
+    ap.add_argument("--amg", action="store_true", help="also time pyamg (it does not converge on these systems)")
     a = ap.parse_args(argv)
 
     from cases import get_layout
@@ -175,7 +169,7 @@ def main(argv=None):
                  "mesh": {k_: v for k_, v in fmesh.stats.items() if k_ != "cut_grains"},
                  "build_s": t_build, "assemble_tangent_cached_bulk_s": t_asm, "assemble_residual_only_s": t_res,
                  "bulk_stiffness_rebuild_s": t_bulk, "implicit_histories_s": t_hist,
-                 "solvers": solver_table(kff, -r[model.free])}
+                 "solvers": solver_table(kff, -r[model.free], a.amg)}
         report["resolutions"][res_name] = entry
         print(json.dumps({res_name: entry}, indent=1), flush=True)
     if not a.no_run:
@@ -187,9 +181,9 @@ def main(argv=None):
             report["bend_runs"][pair] = row
             print(json.dumps({pair: row}, indent=1), flush=True)
     report["machine"]["load_average_end"] = os.getloadavg()
-    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    with open(a.out, "w") as fh:
-        json.dump(report, fh, indent=1)
+    from cases.result import atomic_write_text
+
+    atomic_write_text(a.out, json.dumps(report, indent=1))
     print(f"wrote {a.out}")
 
 

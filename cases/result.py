@@ -17,6 +17,15 @@ force against the deflection named in ``stiffness_definition``:
 ``"load_pin_travel"`` (travel of the loading pin, what a crosshead reads) or
 ``"midspan_gauge"`` (midspan deflection of the bottom face relative to the
 supports). Both solvers must report the same definition for a comparison.
+
+Stiffness window (``stiffness_window``, optional; a record without it used the legacy window, the
+secant between 10 % and 40 % of the peak force): the secant is read over the *elastic* part of the
+curve only, between ``lo_force_n`` and ``hi_force_n`` (3D N), by :func:`stiffness_window_forces`:
+from 10 % of the peak to the last recorded point before the first damage (an interface point or a
+matrix element softening in the FEM, a bond breaking in the DEM), at most 40 % of the peak; if the
+damage starts below 20 % of the peak the window is [onset / 4, onset]. In a segment whose
+interfaces start to debond at 15-25 % of the peak, the 10-40 % secant reads a bar already losing
+stiffness (2-3 % below a bonded elastic reference in the FEM); the window ending at the onset does not.
 """
 
 from __future__ import annotations
@@ -27,6 +36,8 @@ import os
 import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+
+import numpy as np
 
 from .errors import ResultError
 
@@ -54,6 +65,8 @@ class ResultRecord:
     trs_mpa: float | None = None
     stiffness_n_per_mm: float | None = None
     stiffness_definition: str | None = None
+    # the force band (3D N) the secant was read over and the rule that chose it; None: legacy 10-40 %
+    stiffness_window: dict | None = None
     ucs_mpa: float | None = None
     e_gpa: float | None = None
     nu: float | None = None
@@ -86,6 +99,12 @@ class ResultRecord:
             )
         if self.stiffness_n_per_mm is not None and self.stiffness_definition is None:
             raise ResultError("ResultRecord.stiffness_definition: required when stiffness_n_per_mm is set")
+        if self.stiffness_window is not None:
+            w = self.stiffness_window
+            lo, hi = (w.get("lo_force_n"), w.get("hi_force_n")) if isinstance(w, dict) else (None, None)
+            if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and 0 <= lo < hi):
+                raise ResultError(f"ResultRecord.stiffness_window = {w!r}: need a dict with numbers "
+                                  f"0 <= lo_force_n < hi_force_n (3D N) and a 'rule'")
         if len(self.deflection_mm) != len(self.force_n):
             raise ResultError(
                 f"ResultRecord: deflection_mm has {len(self.deflection_mm)} points but force_n has "
@@ -131,6 +150,41 @@ class ResultRecord:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ResultRecord":
         return cls.from_json(Path(path).read_text())
+
+
+#: the window rule's fractions of the peak force (see the module docstring)
+STIFFNESS_WINDOW_LO, STIFFNESS_WINDOW_HI, STIFFNESS_WINDOW_MIN_ONSET = 0.1, 0.4, 0.2
+STIFFNESS_WINDOW_RULE = ("secant from 10 % of the peak force to the last point before the first damage, "
+                         "at most 40 % of the peak; [onset / 4, onset] if the damage starts below 20 % of the peak")
+
+
+def stiffness_window_forces(peak_force_n: float, onset_force_n: float | None = None) -> tuple[float, float]:
+    """(lo, hi) force band (N) of the elastic stiffness window: see the module docstring.
+
+    ``onset_force_n``: the force of the last recorded point before the first damage (None: no damage
+    before the peak, the 10-40 % window)."""
+    hi = STIFFNESS_WINDOW_HI * peak_force_n
+    if onset_force_n is not None:
+        hi = min(hi, float(onset_force_n))
+    lo = STIFFNESS_WINDOW_LO * peak_force_n
+    if hi < STIFFNESS_WINDOW_MIN_ONSET * peak_force_n:
+        lo = 0.25 * hi
+    return float(lo), float(hi)
+
+
+def secant_stiffness(deflection_mm, force_n, lo_force_n: float, hi_force_n: float) -> float:
+    """Secant slope (N/mm) of force against deflection between the forces lo and hi, each located on the
+    rising branch (up to the peak) by linear interpolation between recorded points."""
+    d = np.asarray(deflection_mm, float)
+    f = np.asarray(force_n, float)
+    k = int(np.argmax(f))
+    if k < 2:
+        raise ResultError("secant_stiffness: need at least three points up to the peak")
+    d, f = d[: k + 1], np.maximum.accumulate(f[: k + 1])  # a monotone branch for the interpolation
+    a, b = np.interp(lo_force_n, f, d), np.interp(hi_force_n, f, d)
+    if not b > a:
+        raise ResultError(f"secant_stiffness: the window {lo_force_n:.4g}..{hi_force_n:.4g} N spans no deflection")
+    return float((hi_force_n - lo_force_n) / (b - a))
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

@@ -106,14 +106,56 @@ class _Frames:
 
 def _run_bend(layout, p, resolution, progress, writer) -> ResultRecord:
     from .bend import run_bend
-    from .post import crack_branches_mm, crack_path_mm, crack_points_mm, initial_stiffness
 
     sp = layout.specimen
     f_est = 2.0 * sp.height_mm**2 * p["matrix"]["ft_mpa"] / (3.0 * sp.span_mm)
     frames = _Frames(writer, spacing=0.1 * f_est / 600.0)
-    res = run_bend(layout, p, resolution, progress=progress, on_step=frames)
+    order = DebondOrder()
+
+    def on_step(k, model, info, res):
+        frames(k, model, info, res)
+        order(k, model, info, res)
+
+    res = run_bend(layout, p, resolution, progress=progress, on_step=on_step)
+    res.debond_order, res.onset_index = order.events, order.onset_index
     if writer is not None:
         writer.write(res.travel_mm[-1], res.model)  # the final state, always
+    return _run_bend_record(layout, p, res, resolution)
+
+
+class DebondOrder:
+    """The debonding sequence: (grain, pin travel mm, line force N/mm) when each grain first counts as
+    debonded (:meth:`fem.cohesive.CohesiveOperator.debonded_grains`), in the order it happened; and
+    ``onset_index``, the last recorded point before any damage (an interface point with D > 0 or a
+    matrix element with d > 0), the end of the elastic stiffness window."""
+
+    def __init__(self):
+        self.events: list[dict] = []
+        self._seen: set[int] = set()
+        self.onset_index: int | None = None
+
+    def __call__(self, k, model, info, res):
+        if self.onset_index is None:
+            damaged = (model.damage.size and float(model.damage.max()) > 0.0) or (
+                model.coh_damage is not None and model.coh_damage.size and float(model.coh_damage.max()) > 0.0)
+            if damaged:
+                self.onset_index = len(res.travel_mm) - 2
+        if model.cohesive is None or model.coh_damage is None:
+            return
+        for g in model.cohesive.debonded_grains(model.coh_damage):
+            if g not in self._seen:
+                self._seen.add(g)
+                self.events.append({"grain": int(g), "travel_mm": float(res.travel_mm[-1]),
+                                    "line_force_n_per_mm": float(res.line_force_n_per_mm[-1])})
+
+
+def _run_bend_record(layout, p, res, resolution) -> ResultRecord:
+    """The ResultRecord of a finished :func:`fem.bend.run_bend`."""
+    from cases.result import STIFFNESS_WINDOW_RULE, secant_stiffness, stiffness_window_forces
+
+    from .post import crack_branches_mm, crack_path_mm, crack_points_mm, initial_stiffness
+
+    sp = layout.specimen
     b = sp.thickness_mm
     f3d = [float(f * b) for f in res.line_force_n_per_mm]
     peak_line = res.peak_line_force
@@ -122,24 +164,34 @@ def _run_bend(layout, p, resolution, progress, writer) -> ResultRecord:
     path, spread = crack_path_mm(points)
     branches = crack_branches_mm(points)
     debonded = model.cohesive.debonded_grains(model.coh_damage) if model.cohesive is not None else []
-    k_pin = initial_stiffness(res.travel_mm, f3d)
-    k_gauge = initial_stiffness(res.gauge_mm, f3d)
     ipeak = int(np.argmax(res.line_force_n_per_mm))
+    onset = getattr(res, "onset_index", None)
+    onset_n = f3d[onset] if onset is not None and onset < ipeak else None
+    lo_n, hi_n = stiffness_window_forces(peak_line * b, onset_n)
+    k_pin = secant_stiffness(res.travel_mm, f3d, lo_n, hi_n)
+    k_gauge = secant_stiffness(res.gauge_mm, f3d, lo_n, hi_n)
+    window = {"lo_force_n": lo_n, "hi_force_n": hi_n, "rule": STIFFNESS_WINDOW_RULE,
+              "damage_onset_force_n": onset_n,
+              "points_in_window": int(np.count_nonzero((np.array(f3d[: ipeak + 1]) >= lo_n)
+                                                       & (np.array(f3d[: ipeak + 1]) <= hi_n)))}
     return ResultRecord(
         test="bend", solver="fem", case=layout.label, resolution=_res_name(resolution),
         layout_hash=layout.content_hash(), thickness_mm=b,
         deflection_mm=[float(x) for x in res.travel_mm], force_n=f3d,
         peak_force_n=float(peak_line * b), trs_mpa=float(sp.trs_from_line_force_mpa(peak_line)),
-        stiffness_n_per_mm=k_pin, stiffness_definition="load_pin_travel",
+        stiffness_n_per_mm=k_pin, stiffness_definition="load_pin_travel", stiffness_window=window,
         crack_path_mm=path, debonded_grains=debonded,
         extra={
             "stiffness_midspan_gauge_n_per_mm": k_gauge,
-            "stiffness_window": "secant between 10 % and 40 % of the peak force",
+            # the legacy definition (10-40 % of the peak), kept beside the record's elastic window
+            "stiffness_10_40_pct_n_per_mm": initial_stiffness(res.travel_mm, f3d),
             "midspan_gauge_mm": [float(x) for x in res.gauge_mm],
             "peak_travel_mm": float(res.travel_mm[ipeak]),
             "termination": res.termination,
             "imex_capped_steps": int(getattr(res, "imex_capped_steps", 0)),
             "steps": len(res.travel_mm) - 1,
+            "debond_order": [dict(e, force_n=e["line_force_n_per_mm"] * b)
+                             for e in getattr(res, "debond_order", [])],
             "crack_path_spread_mm": spread,
             "crack_branches_mm": branches,
             "crack_branches_definition": "connected groups of crack points (link 0.3 mm), largest first; "

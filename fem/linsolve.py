@@ -10,16 +10,23 @@ reuse its symbolic analysis (ordering, elimination tree) for the whole run.
 
 Backends (``solver=``), measured in ``bench/fem_bench.py`` (docs/fem.md, Speed):
 
-- ``cholmod``: CHOLMOD supernodal Cholesky (scikit-sparse); the symbolic
-  analysis is done once per pattern, each factorisation is numeric only.
-- ``pardiso``: MKL PARDISO through pypardiso (reorders at every factorisation).
+- ``pardiso``: MKL PARDISO through pypardiso (wheels: ``pip install dtrs[fast]``),
+  as a symmetric positive definite (``mtype = 2``) Cholesky of the upper
+  triangle; the symbolic analysis (phase 11) is done once per pattern, each
+  factorisation is numeric only (phase 22).
+- ``cholmod``: CHOLMOD supernodal Cholesky (scikit-sparse, built against an apt
+  SuiteSparse: ``pip install dtrs[cholmod]``); analysis once per pattern.
+- ``qdldl``: the QDLDL LDL^T factorisation (a small wheel, always installed),
+  AMD ordering and elimination tree once per pattern, numeric refactorisation
+  (``Solver.update``) after.
 - ``superlu``: scipy's SuperLU with diagonal pivoting (``SymmetricMode``) and
-  MMD on A^T + A (always installed; the fallback).
-- ``auto`` (default): ``cholmod`` when scikit-sparse imports, else ``superlu``.
+  MMD on A^T + A (always installed; the last fallback).
+- ``auto`` (default): the first of ``AUTO_ORDER`` that imports here.
 
-A CHOLMOD factorisation that finds the matrix not positive definite (a grain
-that has lost all its interface stiffness, the bar lifted off a pin) falls
-back to SuperLU for that factorisation (``Solver.fallbacks`` counts them).
+A factorisation that finds the matrix not positive definite (a grain that has
+lost all its interface stiffness, the bar lifted off a pin) is redone by
+SuperLU (``Solver.fallbacks`` counts them): CHOLMOD raises, PARDISO returns
+an error code, QDLDL gives a non-positive pivot in D.
 
 Threads: Debian's CHOLMOD (SuiteSparse 5) opens its supernodal OpenMP
 regions with a compiled-in ``num_threads(4)``, which OMP_NUM_THREADS does not
@@ -39,6 +46,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import importlib
 import os
 import warnings
 
@@ -48,7 +56,13 @@ import scipy.sparse.linalg as spla
 
 from .errors import FEMInputError
 
-SOLVERS = ("auto", "cholmod", "pardiso", "superlu")
+SOLVERS = ("auto", "pardiso", "cholmod", "qdldl", "superlu")
+#: what ``solver="auto"`` picks: the first that imports (fastest first; bench/fem_bench.json)
+AUTO_ORDER = ("pardiso", "cholmod", "qdldl", "superlu")
+#: what each optional backend needs installed
+PACKAGES = {"pardiso": "pypardiso and mkl (pip install 'dtrs[fast]')",
+            "cholmod": "scikit-sparse, built against libsuitesparse-dev (pip install 'dtrs[cholmod]')",
+            "qdldl": "qdldl (pip install qdldl)"}
 
 # threads of CHOLMOD's OpenMP regions and of the BLAS it calls, while it runs (None or 0: leave the
 # runtimes' own settings alone); the environment variable DTRS_FEM_SOLVER_THREADS overrides it
@@ -76,8 +90,8 @@ _BLAS_NAMES = (("openblas_get_num_threads", "openblas_set_num_threads"),
 
 
 def _runtimes(refresh: bool = False):
-    """(libgomp or None, [(get, set) of each loaded OpenBLAS]), cached; ``refresh`` rescans the
-    libraries loaded in this process (after an import that may have loaded one)."""
+    """(libgomp or None, [(get, set) of each loaded OpenBLAS], MKL's mkl_rt or None), cached; ``refresh``
+    rescans the libraries loaded in this process (after an import that may have loaded one)."""
     global _RUNTIMES
     if _RUNTIMES is None or refresh:
         gomp = None
@@ -87,12 +101,7 @@ def _runtimes(refresh: bool = False):
         except (OSError, AttributeError):
             gomp = None
         blas, seen = [], set()
-        try:
-            with open("/proc/self/maps") as fh:
-                paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln and ".so" in ln})
-        except OSError:
-            paths = []
-        for path in paths:
+        for path in [p for p in _loaded_libraries() if "openblas" in p]:
             try:
                 lib = ctypes.CDLL(path)
             except OSError:
@@ -107,8 +116,24 @@ def _runtimes(refresh: bool = False):
                     get.restype = ctypes.c_int
                     blas.append((get, put))
                 break
-        _RUNTIMES = (gomp, blas)
+        mkl = None
+        if any("mkl_rt" in p for p in _loaded_libraries()):
+            try:
+                mkl = ctypes.CDLL(next(p for p in _loaded_libraries() if "mkl_rt" in p))
+                mkl.MKL_Set_Num_Threads_Local.restype = ctypes.c_int
+                mkl.MKL_Set_Num_Threads_Local.argtypes = [ctypes.c_int]
+            except (OSError, AttributeError):
+                mkl = None
+        _RUNTIMES = (gomp, blas, mkl)
     return _RUNTIMES
+
+
+def _loaded_libraries() -> list[str]:
+    try:
+        with open("/proc/self/maps") as fh:
+            return sorted({ln.split()[-1] for ln in fh if ".so" in ln})
+    except OSError:
+        return []
 
 
 @contextlib.contextmanager
@@ -125,9 +150,11 @@ def solver_threads(n: int | None = None):
     if not n:
         yield
         return
-    gomp, blas = _runtimes()
+    gomp, blas, mkl = _runtimes()
     saved_omp = (gomp.omp_get_dynamic(), gomp.omp_get_max_threads()) if gomp is not None else None
     saved_blas = [get() for get, _ in blas]
+    # MKL (PARDISO): a thread-local count; the call returns the previous local value (0: none set)
+    saved_mkl = mkl.MKL_Set_Num_Threads_Local(int(n)) if mkl is not None else None
     if gomp is not None:
         gomp.omp_set_dynamic(1)
         gomp.omp_set_num_threads(int(n))
@@ -143,23 +170,21 @@ def solver_threads(n: int | None = None):
         for (_, put), m in zip(blas, saved_blas):
             if m != n:
                 put(m)
+        if mkl is not None:
+            mkl.MKL_Set_Num_Threads_Local(saved_mkl)
 
 
 def available() -> dict[str, bool]:
-    """Which optional backends import here."""
+    """Which backends import here."""
     out = {"superlu": True}
-    try:
-        import sksparse.cholmod  # noqa: F401
-
-        out["cholmod"] = True
-    except ImportError:
-        out["cholmod"] = False
-    try:
-        import pypardiso  # noqa: F401
-
-        out["pardiso"] = True
-    except ImportError:
-        out["pardiso"] = False
+    for name, module in (("pardiso", "pypardiso"), ("cholmod", "sksparse.cholmod"), ("qdldl", "qdldl")):
+        try:
+            mod = importlib.import_module(module)
+            if name == "pardiso":
+                mod.PyPardisoSolver()  # pypardiso imports without MKL and fails here
+            out[name] = True
+        except (ImportError, OSError):
+            out[name] = False
     return out
 
 
@@ -169,10 +194,10 @@ def resolve(solver: str) -> str:
         raise FEMInputError(f"solver = {solver!r}: allowed {list(SOLVERS)}")
     have = available()
     if solver == "auto":
-        return "cholmod" if have["cholmod"] else "superlu"
+        return next(name for name in AUTO_ORDER if have[name])
     if not have[solver]:
-        pkg = {"cholmod": "scikit-sparse (needs libsuitesparse-dev)", "pardiso": "pypardiso"}[solver]
-        raise ImportError(f"solver = {solver!r} needs {pkg}, which is not installed; use 'auto' or 'superlu'")
+        raise ImportError(f"solver = {solver!r} needs {PACKAGES[solver]}, which is not installed; "
+                          f"use 'auto' or 'superlu'")
     return solver
 
 
@@ -226,8 +251,9 @@ class Solver:
 
     def __init__(self, solver: str = "auto"):
         self.name = resolve(solver)
-        if self.name == "cholmod":
-            _runtimes(refresh=True)  # sksparse (CHOLMOD's OpenBLAS and libgomp) is loaded now
+        if self.name in ("cholmod", "pardiso"):
+            importlib.import_module("sksparse.cholmod" if self.name == "cholmod" else "pypardiso")
+            _runtimes(refresh=True)  # CHOLMOD's OpenBLAS and libgomp, or MKL, is loaded now
         self.requested = solver
         self._analysis = None
         self._pattern_key = None
@@ -239,36 +265,80 @@ class Solver:
         if self.name == "cholmod":
             return self._cholmod(a)
         if self.name == "pardiso":
-            import pypardiso
-
-            ps = pypardiso.PyPardisoSolver()
-            ar = a.tocsr()
-            ps.factorize(ar)
-            return lambda rhs: ps.solve(ar, rhs)
+            return self._pardiso(a)
+        if self.name == "qdldl":
+            return self._qdldl(a)
         return superlu(a)
 
-    def _cholmod(self, a):
-        from sksparse.cholmod import CholmodNotPositiveDefiniteError, analyze
+    def _same_pattern(self, a) -> bool:
+        key = (a.shape, a.nnz, hash(a.indices[:: max(1, a.nnz // 997)].tobytes()))
+        same = key == self._pattern_key and self._analysis is not None
+        self._pattern_key = key
+        return same
 
-        key = (a.shape, a.nnz, id(a.indices) if False else hash(a.indices[:: max(1, a.nnz // 997)].tobytes()))
-        if self._analysis is None or key != self._pattern_key:
-            with warnings.catch_warnings(), solver_threads():
-                warnings.simplefilter("ignore")
-                self._analysis = analyze(a, mode="supernodal")
-            self._pattern_key = key
+    def _pardiso(self, a):
+        """PARDISO, real symmetric positive definite (mtype 2) on the upper triangle in CSR: analysis
+        (phase 11) when the pattern changes, numeric factorisation (22) each call, solve (33). Since
+        K_ff is symmetric its CSC arrays are its CSR arrays; the upper triangle is the entries with
+        column >= row."""
+        import pypardiso
+
+        if not self._same_pattern(a):
+            rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
+            upper = a.indices >= rows
+            indptr = np.concatenate(([0], np.cumsum(np.bincount(rows[upper], minlength=a.shape[0])))).astype(np.int32)
+            ps = pypardiso.PyPardisoSolver(mtype=2)
+            self._analysis = (ps, upper, a.indices[upper].astype(np.int32), indptr)
+            ps.set_phase(11)
+            mat = sp.csr_matrix((a.data[upper], self._analysis[2], indptr), shape=a.shape)
+            with solver_threads():
+                ps._call_pardiso(mat, np.zeros((a.shape[0], 1)))
+        ps, upper, indices, indptr = self._analysis
+        mat = sp.csr_matrix((np.ascontiguousarray(a.data[upper]), indices, indptr), shape=a.shape)
         try:
-            with warnings.catch_warnings(), solver_threads():
-                warnings.simplefilter("ignore")
-                fac = self._analysis.cholesky(a)
-        except CholmodNotPositiveDefiniteError:
-            self.fallbacks += 1
+            ps.set_phase(22)
+            with solver_threads():
+                ps._call_pardiso(mat, np.zeros((a.shape[0], 1)))
+        except pypardiso.pardiso_wrapper.PyPardisoError:
+            self.fallbacks += 1  # not positive definite (error -4: zero or negative pivot)
             return superlu(a)
 
-        def solve(rhs, fac=fac):
+        def solve(rhs, mat=mat):
+            ps.set_phase(33)
             with solver_threads():
-                return fac(rhs)
+                x = ps._call_pardiso(mat, np.asfortranarray(np.asarray(rhs, float).reshape(-1, 1)))
+            return x.reshape(np.shape(rhs))
 
         return solve
+
+    def _qdldl(self, a):
+        """QDLDL on the upper triangle (CSC): the first call orders and analyses, later calls with the
+        same pattern refactorise numerically. A non-positive pivot (D <= 0) means the matrix is not
+        positive definite: SuperLU takes that factorisation."""
+        import qdldl
+
+        same = self._same_pattern(a)
+        if not same:
+            cols = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
+            keep = a.indices <= cols  # CSC: row <= column
+            indptr = np.concatenate(([0], np.cumsum(np.bincount(cols[keep], minlength=a.shape[0]))))
+            self._upper = (keep, a.indices[keep], indptr)
+        keep, indices, indptr = self._upper
+        upper = sp.csc_matrix((a.data[keep], indices, indptr), shape=a.shape)
+        try:
+            if same:
+                self._analysis.update(upper, upper=True)
+            else:
+                self._analysis = qdldl.Solver(upper, upper=True)
+        except (ValueError, RuntimeError):
+            self._analysis, self._pattern_key = None, None  # a zero pivot: analyse afresh next time
+            self.fallbacks += 1
+            return superlu(a)
+        fac = self._analysis
+        if not np.all(fac.factors()[1] > 0):
+            self.fallbacks += 1
+            return superlu(a)
+        return fac.solve
 
 
 def superlu(a: sp.csc_matrix):

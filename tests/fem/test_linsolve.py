@@ -35,27 +35,41 @@ def test_bad_solver_name_is_named(trial_params, monkeypatch):
         run_bend(get_layout("matrix"), trial_params, "coarse", solver="mumps")
 
 
-@pytest.mark.parametrize("name", ["superlu", "cholmod", "pardiso"])
+@pytest.mark.parametrize("name", ["superlu", "cholmod", "pardiso", "qdldl"])
 def test_backends_solve_an_spd_system(name):
     if not linsolve.available()[name]:
         pytest.skip(f"{name} not installed")
     a = spd()
     b = np.arange(a.shape[0], dtype=float)
-    x = linsolve.Solver(name).factorize(a)(b)
+    s = linsolve.Solver(name)
+    x = s.factorize(a)(b)
     np.testing.assert_allclose(a @ x, b, rtol=1e-10, atol=1e-10)
+    # the same pattern with other values: the backends that keep their analysis refactorise numerically
+    a2 = (a + sp.diags(np.linspace(1.0, 9.0, a.shape[0]))).tocsc()
+    a2.data[: a2.nnz // 3] *= 1.0  # same pattern, new diagonal
+    x2 = s.factorize(a2)(b)
+    np.testing.assert_allclose(a2 @ x2, b, rtol=1e-10, atol=1e-10)
+    assert s.fallbacks == 0
 
 
-def test_auto_is_cholmod_when_installed():
-    assert linsolve.Solver("auto").name == ("cholmod" if linsolve.available()["cholmod"] else "superlu")
+def test_auto_is_the_first_installed_of_the_order():
+    have = linsolve.available()
+    assert linsolve.Solver("auto").name == next(n for n in linsolve.AUTO_ORDER if have[n])
+    assert linsolve.AUTO_ORDER[-1] == "superlu"
 
 
-def test_cholmod_falls_back_to_superlu_on_an_indefinite_matrix():
-    if not linsolve.available()["cholmod"]:
-        pytest.skip("cholmod not installed")
+@pytest.mark.parametrize("name", ["cholmod", "pardiso", "qdldl"])
+def test_cholesky_backends_fall_back_to_superlu_on_an_indefinite_matrix(name):
+    if not linsolve.available()[name]:
+        pytest.skip(f"{name} not installed")
     a = sp.diags([2.0, -1.0, 3.0]).tocsc()
-    s = linsolve.Solver("cholmod")
+    s = linsolve.Solver(name)
     x = s.factorize(a)(np.array([2.0, 1.0, 3.0]))
     np.testing.assert_allclose(x, [1.0, -1.0, 1.0])
+    assert s.fallbacks == 1
+    # and a positive definite one of the same pattern afterwards is the backend's own again
+    x = s.factorize(sp.diags([2.0, 1.0, 3.0]).tocsc())(np.array([2.0, 1.0, 3.0]))
+    np.testing.assert_allclose(x, [1.0, 1.0, 1.0])
     assert s.fallbacks == 1
 
 
@@ -66,7 +80,7 @@ def test_solver_threads_caps_and_restores():
     if not linsolve.available()["cholmod"]:
         pytest.skip("cholmod not installed")
     s = linsolve.Solver("cholmod")
-    gomp, blas = linsolve._runtimes()
+    gomp, blas, _ = linsolve._runtimes()
     if gomp is None and not blas:
         pytest.skip("no libgomp / OpenBLAS loaded")
     before = ((gomp.omp_get_dynamic(), gomp.omp_get_max_threads()) if gomp else None, [g() for g, _ in blas])
