@@ -124,7 +124,7 @@ def bend_run(layout, params, res_name, solver):
             "iterations": int(sum(s["iterations"] for s in res.steps)),
             "factorizations": int(sum(s["factorizations"] for s in res.steps)),
             "pcg_iterations": int(sum(s.get("pcg_iterations", 0) for s in res.steps)),
-            "cholmod_fallbacks_to_superlu": int(res.model.linear.fallbacks),
+            "fallbacks_to_superlu": int(res.model.linear.fallbacks),
             "assemble_s_per_step": float(sum(s["assemble_s"] for s in res.steps) / n),
             "solve_s_per_step": float(sum(s["solve_s"] for s in res.steps) / n),
             "peak_force_n": res.peak_line_force * b,

@@ -43,7 +43,7 @@ def run_one(case: str, level: str, params=None) -> dict:
         rec = api.run(case, test="bend", resolution=base, params=params, progress=False, vtk=False)
         return rec.to_dict()
     # interface-only refinement: the bend driver on a custom size dict, the record made by api's builder
-    from fem.api import DebondOrder, _run_bend_record
+    from fem.record import DebondOrder, _run_bend_record
 
     p, _ = load(params)
     t0 = time.perf_counter()
