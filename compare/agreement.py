@@ -7,8 +7,10 @@ against a repeat) and D_TRS trends over a series.
   the Hausdorff distance (the worst point).
 - Debonded grains: Jaccard index |A & B| / |A | B| of the grain sets.
 - D_TRS = (sigma0 - sigma) / sigma0 * 100 % per case; over a series its
-  slope against L_total (least squares with standard error) and the rank
-  agreement of two solvers (Spearman rho).
+  slope against L_total (least squares with standard error: ``trend`` over
+  case values, ``dtrs_slope_per_mm`` over a series' independent values) and
+  the rank agreement of two solvers, or of a solver and the paper (Spearman
+  rho, Kendall tau).
 """
 
 from __future__ import annotations
@@ -109,3 +111,39 @@ def rank_agreement(a, b) -> float:
     if len(a) != len(b) or len(a) < 3:
         raise ResultError(f"rank_agreement: needs two equal series of at least 3 values (got {len(a)}, {len(b)})")
     return float(stats.spearmanr(a, b).statistic)
+
+
+@dataclass(frozen=True)
+class SeriesSlope:
+    slope_per_mm: float   # d D_TRS / d L_total, % per mm
+    stderr: float
+    n: int                # independent values fitted (a layout's mean or a packing each)
+
+
+def dtrs_slope_per_mm(l_total_mm, d_trs) -> SeriesSlope | None:
+    """Slope of D_TRS against L_total over a series' independent values, with its standard error; None when
+    fewer than three values or L_total does not vary (the mix, distribution and rows series hold it fixed)."""
+    x, y = np.asarray(l_total_mm, float), np.asarray(d_trs, float)
+    if len(x) < 3 or np.ptp(x) == 0:
+        return None
+    fit = stats.linregress(x, y)
+    return SeriesSlope(float(fit.slope), float(fit.stderr), int(len(x)))
+
+
+@dataclass(frozen=True)
+class RankAgreement:
+    tau: float       # Kendall tau-b
+    p_value: float   # two-sided, exact for small n without ties (scipy.stats.kendalltau)
+    n: int
+
+
+def kendall_tau(a, b) -> RankAgreement | None:
+    """Kendall rank correlation of two sets of values over the same cases; None with fewer than 3 pairs or
+    when either side has no spread (tau is undefined)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if len(a) != len(b):
+        raise ResultError(f"kendall_tau: two equal series needed (got {len(a)}, {len(b)})")
+    if len(a) < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return None
+    res = stats.kendalltau(a, b)
+    return RankAgreement(float(res.statistic), float(res.pvalue), int(len(a)))

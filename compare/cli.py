@@ -8,6 +8,9 @@
     dtrs calibrate SOLVER --out F   run a solver's calibration, write its parameter file
     dtrs compare [CASE]             DEM and FEM on one case and the matrix, beside the paper
                                     (and on the grit-shear tests of Table 3, over orientation)
+    dtrs compare SERIES|paper ...   the paper's series in both solvers: D_TRS trends, a verdict
+                                    per claim, report.md / report.html / agreement.json
+    dtrs store ls|gc                the result store of both solvers: list, delete stale runs
     dtrs grit                       DEM and FEM grit shear at H = 230/280 um over orientation
 
 Every subcommand takes --help; --json prints machine-readable output.
@@ -164,6 +167,48 @@ def cmd_sweep(args) -> int:
 COMPARE_PACKINGS = {"coarse": 3, "default": 3}
 
 
+def _is_series_request(args) -> bool:
+    """A series compare: a series name or 'paper', several names, --layout-seeds, or a drawn layout kind
+    without a seed; else today's one-case cross-check."""
+    from cases import parse_spec
+
+    from .series import PAPER_SERIES, RANDOM_KINDS
+
+    if len(args.case) != 1 or args.layout_seeds is not None:
+        return True
+    name = args.case[0]
+    if name == "paper" or name in PAPER_SERIES:
+        return True
+    if ":" in name:
+        spec = parse_spec(name)
+        return spec.kind in RANDOM_KINDS and "seed" not in spec.params
+    return False
+
+
+def cmd_compare_series(args, solvers, packings) -> int:
+    from .report import summary_table, write_report, write_results_md
+    from .series import expand, run_series
+    from .store import store_root
+
+    layout_seeds = 3 if args.layout_seeds is None else args.layout_seeds
+    expand(args.case, layout_seeds=layout_seeds, packings=packings)   # bad names fail here, before any run
+    res = run_series(args.case, solvers=solvers, resolution=args.resolution, out=args.out,
+                     layout_seeds=layout_seeds, packings=packings, workers=args.workers, scheduler=args.scheduler,
+                     force=args.force, progress=not args.quiet)
+    paths = write_report(res, args.out)
+    agr = json.loads(paths["agreement"].read_text())
+    if args.results_md:
+        write_results_md(agr, {k: v for k, v in paths.items() if k not in ("agreement", "md", "html")},
+                         args.results_md, args.out)
+    if args.json:
+        print(json.dumps(agr, indent=1))
+    else:
+        print(summary_table(agr))
+        print(f"\nreport: {paths['md']}, {paths['html']}, {paths['agreement']}"
+              + (f"; {args.results_md}" if args.results_md else "") + f"; runs in the store {store_root(args.out)}")
+    return 1 if agr["failures"] else 0
+
+
 def cmd_compare(args) -> int:
     from .crosscheck import crosscheck, format_crosscheck
 
@@ -171,6 +216,14 @@ def cmd_compare(args) -> int:
     packings = args.packings if args.packings is not None else COMPARE_PACKINGS.get(args.resolution, 1)
     if packings < 1:
         raise ValueError(f"--packings = {packings}: allowed an integer >= 1")
+    if not args.case:
+        args.case = ["verify-30-40-c50"]
+    if _is_series_request(args):
+        return cmd_compare_series(args, solvers, packings)
+    if args.results_md or args.scheduler or args.force:
+        raise ValueError("--results-md / --scheduler / --force: series options (a series name, 'paper', several "
+                         "cases or --layout-seeds); the one-case cross-check does not take them")
+    args.case = args.case[0]
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
                    workers=args.workers, progress=not args.quiet, seeds=tuple(range(packings)))
     g = None
@@ -205,6 +258,32 @@ def cmd_grit(args) -> int:
         print(format_grit(g))
         print(f"\nreport: {args.out}/gritcheck.json and gritcheck.png")
     return 1 if g.failures else 0
+
+
+def cmd_store(args) -> int:
+    from dataclasses import asdict
+
+    from .store import Store
+
+    store = Store.at(args.out)
+    if args.store_command == "ls":
+        rows = store.entries()
+    else:
+        rows = store.gc(dry_run=args.dry_run, unfinished=args.unfinished)
+    if args.json:
+        print(json.dumps([asdict(e) for e in rows], indent=1))
+        return 0
+    print(f"store {store.root}")
+    print(f"{'solver':6s} {'res':7s} {'seed':>4s} {'state':9s} {'TRS MPa':>8s} {'wall s':>7s} {'MB':>6s}  case")
+    for e in rows:
+        state = ("stale" if e.current is False else "finished" if e.finished else "unfinished")
+        print(f"{e.solver:6s} {e.resolution:7s} {_fmt(e.seed, 'd'):>4s} {state:9s} {_fmt(e.trs_mpa):>8s} "
+              f"{_fmt(e.wall_s):>7s} {e.bytes / 1e6:6.1f}  {e.case}")
+    if args.store_command == "gc":
+        print(f"{len(rows)} entries {'would be ' if args.dry_run else ''}deleted")
+    else:
+        print(f"{len(rows)} entries, {sum(e.bytes for e in rows) / 1e6:.1f} MB")
+    return 0
 
 
 def cmd_calibrate(args) -> int:
@@ -309,8 +388,12 @@ def build_parser() -> argparse.ArgumentParser:
                                        "with the distance between their crack paths and the grains both debonded. "
                                        "Writes crosscheck.json, crosscheck.png and every run's result.json/VTK "
                                        "under --out; a rerun reuses finished runs.")
-    p_cmp.add_argument("case", nargs="?", default="verify-30-40-c50", metavar="CASE|SPEC",
-                       help="default: verify-30-40-c50 (the paper's Table 5 segment)")
+    p_cmp.add_argument("case", nargs="*", metavar="SERIES|CASE|SPEC",
+                       help="default: verify-30-40-c50 (the paper's Table 5 segment). A series (concentration, size, "
+                            "mix, distribution, rows, random), 'paper' (all six and the Table 5 segment), several "
+                            "names, or --layout-seeds run the series compare: every case with both solvers (random "
+                            "layouts as an ensemble of layout seeds), agreement.json, report.md, report.html and a "
+                            "verdict per claim of the paper under --out; runs in the result store (dtrs store)")
     p_cmp.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_cmp.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_cmp.add_argument("--out", metavar="DIR", default="out/compare", help="default: out/compare")
@@ -318,6 +401,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="run the DEM on N packings (seeds 0 .. N-1) and report means and their spread; "
                             "the FEM runs once. Default 3 at coarse and default (one packing is one draw: the "
                             "matrix bar's TRS scatters by about +-26 %% between packings), 1 at fine")
+    p_cmp.add_argument("--layout-seeds", type=int, default=None, metavar="M",
+                       help="series: layouts per random case (its own seed and the next M - 1; default 3); the "
+                            "random series runs max(6, M)")
+    p_cmp.add_argument("--scheduler", metavar="ADDRESS", help="series: the dask scheduler to run on instead of a "
+                                                             "local cluster of --workers processes")
+    p_cmp.add_argument("--force", action="store_true", help="series: recompute runs the store already holds")
+    p_cmp.add_argument("--results-md", metavar="FILE", help="series: also write FILE (docs/results.md) from the report")
     p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
@@ -337,6 +427,24 @@ def build_parser() -> argparse.ArgumentParser:
     p_grit.add_argument("--quiet", action="store_true")
     p_grit.add_argument("--json", action="store_true")
     p_grit.set_defaults(func=cmd_grit)
+
+    p_store = sub.add_parser("store", help="the result store: list or clean up finished runs",
+                             description="The one result store of both solvers (compare/store.py): $DTRS_STORE when "
+                                         "set, else OUT/store under --out. 'ls' lists its runs (stale: made by other "
+                                         "code than the current), 'gc' deletes the stale ones (and with "
+                                         "--unfinished, folders of runs that never finished).")
+    store_sub = p_store.add_subparsers(dest="store_command", metavar="ls|gc", required=True)
+    for nm, hp in (("ls", "list the stored runs"), ("gc", "delete stale runs")):
+        ps = store_sub.add_parser(nm, help=hp)
+        ps.add_argument("--out", metavar="DIR", default="out/compare",
+                        help="the output tree whose store to use (default out/compare); ignored when DTRS_STORE is set")
+        ps.add_argument("--json", action="store_true")
+        if nm == "gc":
+            ps.add_argument("--dry-run", action="store_true", help="list what would be deleted")
+            ps.add_argument("--unfinished", action="store_true",
+                            help="also delete folders without a finished record (a killed run's checkpoint, or a "
+                                 "run in progress)")
+        ps.set_defaults(func=cmd_store)
 
     p_cal = sub.add_parser("calibrate", help="run a solver's calibration and write its parameter file",
                            description="Calibrate a solver against the paper's lab data (Tables 1-3) and write "

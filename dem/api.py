@@ -225,3 +225,16 @@ def params_hash(params=None, resolution="coarse") -> str:
     check_resolution(resolution)
     doc, _ = P.load(params, level=resolution)
     return P.params_hash(doc["levels"][resolution])
+
+
+def code_hash(test: str = "bend") -> str:
+    """Hash of the DEM sources that decide a ``test`` run's numbers (the ``code`` field of
+    :func:`run_cache_key`); compare.store keys its DEM entries on it."""
+    return _code_hash(test)
+
+
+def run_key(layout, test="bend", resolution="coarse", seed=0, params=None) -> str:
+    """:func:`run_cache_key` of a :func:`run` with the default grain model and protocol (the key
+    compare.store files the run under, so the store and the calibration's run cache share one rule)."""
+    layout, level, _ = _check_inputs(layout, test, resolution, seed, params, "clump")
+    return run_cache_key(layout, test, resolution, seed, level, "clump", None)
