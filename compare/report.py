@@ -466,6 +466,26 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
     if agr["resolution"] == "coarse":
         lines.append("- resolution default: not run.")
     lines.append("- the FEM's size trend against its nonlocal averaging length (issue 17, point 2): not varied here.")
+    lines += ["", "## Verdicts, solver by solver", ""]
+    by_claim = {}
+    for v in agr["verdicts"]:
+        by_claim.setdefault(v["claim"], {})[v["solver"]] = v
+    for k in sorted(by_claim):
+        vs = by_claim[k]
+        got = {s: vs[s]["verdict"] for s in agr["solvers"] if s in vs}
+        same = len(set(got.values())) == 1 and len(got) > 1
+        lines.append(f"- Claim {k}, {CLAIMS[k]}: " + "; ".join(f"{s} **{g}**" for s, g in got.items())
+                     + (" (the solvers agree)" if same else " (the solvers differ)" if len(got) > 1 else "")
+                     + "".join(f"; {s}: {vs[s]['reason']}" + (f" [D3/D4: {vs[s]['reading']}]" if vs[s].get('reading')
+                                                            else "") for s in vs))
+    both = [c for c in agr["cases"].values() if c["stiffness_ratio"] is not None]
+    if both:
+        import statistics
+
+        apart = [c["crack_path_mean_mm"] for c in both if c["crack_path_mean_mm"] is not None]
+        lines += ["", f"Stiffness K_dem / K_fem over {len(both)} cases: median "
+                      f"{statistics.median(c['stiffness_ratio'] for c in both):.2f}"
+                  + (f"; crack paths apart (mean distance) median {statistics.median(apart):.2f} mm." if apart else ".")]
     lines += ["", "## Per case, per series, per claim", ""] + _md_tables(agr)
     lines += ["", "## The paper's inconsistencies", ""]
     for i in agr["paper_inconsistencies"]:

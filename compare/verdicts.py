@@ -40,6 +40,8 @@ from itertools import combinations
 import numpy as np
 from scipy import stats
 
+from cases import get_layout
+
 from .series import PAPER_SERIES, STOCHASTIC, interval
 
 #: the smallest D_TRS difference the paper reads as an effect: D1 against D2, 5.1 percentage points
@@ -73,6 +75,7 @@ class CaseData:
     mean_size_um: float
     n_rows: int | None = None
     groups: dict[str, list[list[float]]] = field(default_factory=dict)  # solver -> layouts -> packings
+    layouts: tuple = ()   # its layouts' content hashes: cases of the same layouts (D3, rows-3) count once when pooled
 
     def values(self, solver: str) -> list[float]:
         """The independent values behind the case's interval: layout means, or packings of one layout."""
@@ -259,6 +262,17 @@ def scatter_verdict(claim: int, case: CaseData, solver: str) -> Verdict:
                    f"ANOVA p = {f.pvalue:.3g}", nums)
 
 
+def _unique(cases: list[CaseData]) -> list[CaseData]:
+    """Cases once each, and once per set of layouts (D3 and rows-3 are one layout)."""
+    seen, out = set(), []
+    for c in cases:
+        key = c.layouts or (c.name,)
+        if key not in seen:
+            seen.add(key)
+            out.append(c)
+    return out
+
+
 def verdicts(cases: dict[str, CaseData], series: dict[str, list[str]], solvers) -> list[Verdict]:
     """Every claim for every solver, and claims 4 and 5 on the paper's own printed numbers (solver 'paper',
     Tables 6 and 7): one PFC2D run per case, so their spread is unknown and no difference can be called on
@@ -272,10 +286,10 @@ def verdicts(cases: dict[str, CaseData], series: dict[str, list[str]], solvers) 
     for s in solvers:
         out.append(trend_verdict(1, of("concentration"), s, "concentration_pct", +1, "conc_pct"))
         out.append(trend_verdict(2, of("size"), s, "mean_size_um", -1, "um"))
-        pooled = list({c.name: c for ser in PAPER_SERIES for c in of(ser)}.values())
+        pooled = _unique([c for ser in PAPER_SERIES for c in of(ser)])
         out.append(trend_verdict(3, pooled, s, "l_total_mm", +1, "mm"))
         out.append(null_verdict(4, of("mix"), s))
-        dist = list({c.name: c for c in of("distribution") + of("rows")}.values())
+        dist = _unique(of("distribution") + of("rows"))
         v5 = strong_effect_verdict(5, dist, s)
         reading, d = reading_of(incons["d3-d4-rows"], cases, s)
         v5.reading = reading
@@ -314,5 +328,5 @@ def from_series(res) -> dict[str, CaseData]:
         if "pfc2d_d_trs_pct" in cr.paper:  # printed, or from the printed TRS against the paper's 1046 MPa
             groups["paper"] = [[float(cr.paper["pfc2d_d_trs_pct"])]]
         out[name] = CaseData(name, list(c.series), c.l_total_mm, c.concentration_pct, c.mean_size_um, c.n_rows,
-                             groups)
+                             groups, tuple(get_layout(m).content_hash() for m in c.members))
     return out

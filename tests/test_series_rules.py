@@ -203,3 +203,73 @@ def test_store_location_keys_and_gc(tmp_path, monkeypatch):
     assert store.get(key) is not None and not store.entry_dir(stale).exists() and unfinished.exists()
     store.gc(unfinished=True)
     assert not unfinished.exists() and store.get(key) is not None
+
+
+def _fake_store_run(store, plan, solvers, packings):
+    """Records of a pretend pair of solvers in the store: TRS = sigma0 - L_total / 2 - 40 n_rows (MPa),
+    sigma0 1000 (DEM, +-10 by packing) and 1100 (FEM); DEM 10 % stiffer, its crack 0.3 mm to the right."""
+    import json
+    from dataclasses import asdict
+
+    from cases import ResultRecord, get_layout
+    from compare.series import RunItem, jobs_of
+    from compare.store import KEY_FILE, run_key
+
+    items = []
+    for solver, member, seed in jobs_of(plan, solvers):
+        lay = get_layout(member)
+        key = run_key(lay, solver, "bend", "coarse", seed)
+        d = store.entry_dir(key)
+        d.mkdir(parents=True, exist_ok=True)
+        (d / KEY_FILE).write_text(json.dumps(asdict(key)))
+        sigma0 = {"dem": 1000.0 + 10.0 * (seed - 1), "fem": 1100.0}[solver]
+        spec = member if ":" in member else __import__("cases").CASES.get(member).spec
+        rows = int(spec.split("n_rows=")[1].split(",")[0]) if "n_rows=" in spec else 0
+        trs = sigma0 - (lay.l_total_mm / 2 + 40.0 * rows if lay.count else 0.0)
+        f = lay.specimen.force_from_trs_n(trs)
+        x = 15.0 + (0.3 if solver == "dem" else 0.0)
+        ResultRecord(test="bend", solver=solver, case=lay.label, resolution="coarse", layout_hash=lay.content_hash(),
+                     thickness_mm=12.0, deflection_mm=[0.0, 0.05, 0.1], force_n=[0.0, f / 2, f], peak_force_n=f,
+                     trs_mpa=trs, stiffness_n_per_mm={"dem": 5500.0, "fem": 5000.0}[solver],
+                     stiffness_definition="load_pin_travel", crack_path_mm=[[x, 0.0], [x, 6.0]],
+                     debonded_grains=[1, 2] if solver == "dem" else [2, 3], wall_s=1.0, seed=seed
+                     ).save(d / "result.json")
+        items.append(RunItem(solver, member, seed, "done", str(d), 1.0))
+    return items
+
+
+def test_report_of_constructed_records(tmp_path):
+    import json
+
+    from cases import get_layout
+    from compare.report import summary_table, write_report
+    from compare.series import aggregate
+    from compare.store import Store
+
+    plan = expand(["rows"], layout_seeds=3, packings=3)
+    store = Store(tmp_path / "store")
+    items = _fake_store_run(store, plan, ("dem", "fem"), 3)
+    res = aggregate(plan, ("dem", "fem"), items, "coarse")
+    paths = write_report(res, tmp_path)
+    agr = json.loads(paths["agreement"].read_text())
+    l_total = get_layout("rows-3").l_total_mm
+    r3 = agr["cases"]["rows-3"]
+    # FEM: one deterministic run: a point; D_TRS against its own 1100 MPa matrix
+    assert r3["solvers"]["fem"]["dtrs_pct"]["basis"] == "point"
+    assert r3["solvers"]["fem"]["dtrs_pct"]["mean"] == pytest.approx((l_total / 2 + 120.0) / 1100.0 * 100)
+    # DEM: three packings of sigma0 990 / 1000 / 1010 and the same offsets: D_TRS against the mean 1000 MPa
+    dem = r3["solvers"]["dem"]["dtrs_pct"]
+    assert dem["basis"] == "packings" and dem["n"] == 3
+    assert dem["mean"] == pytest.approx((l_total / 2 + 120.0) / 1000.0 * 100)
+    assert dem["std"] == pytest.approx(1.0)    # 10 MPa over 1000 MPa
+    assert r3["stiffness_ratio"] == pytest.approx(1.1) and r3["crack_path_mean_mm"] == pytest.approx(0.3)
+    assert r3["crack_path_hausdorff_mm"] == pytest.approx(0.3) and r3["debonded_jaccard"] == pytest.approx(1 / 3)
+    ser = agr["series"]["rows"]
+    assert ser["dtrs_slope_per_mm"]["fem"] is None              # L_total is the same for every row count
+    assert ser["kendall_tau"]["dem_vs_fem"]["tau"] == pytest.approx(1.0)
+    v5 = {v["solver"]: v for v in agr["verdicts"] if v["claim"] == 5}
+    assert v5["fem"]["verdict"] == "supported"                 # 40 MPa a row on 1100 MPa: 3.6 % a row, points
+    assert v5["fem"]["numbers"]["rows_slope_pct_per_row"]["slope"] == pytest.approx(40.0 / 1100 * 100)
+    page = paths["html"].read_text()
+    assert page.count("data:image/png;base64,") == 3             # D_TRS vs L_total, forces, cracks (no VTK here)
+    assert "rows-3" in summary_table(agr)

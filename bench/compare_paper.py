@@ -1,0 +1,102 @@
+"""Cost per stage of ``dtrs compare paper``: from the store as found (empty for a fresh --out) and a rerun
+with the full store.
+
+    PYTHONPATH=$PWD python bench/compare_paper.py --resolution coarse --out /tmp/paper-bench
+    PYTHONPATH=$PWD python bench/compare_paper.py --out out/paper --solver fem   # time an existing tree
+
+Stages: expansion (spec parsing), runs (dask, through the store; each solver's summed run wall time and count
+beside the stage's wall time), aggregation, report (figures, pyvista renders, agreement.json, report.md,
+report.html). The issue's targets: under 30 minutes from an empty store on 2 cores, under 30 s with a full
+store. Prints a table and writes JSON (``--json``, default bench/compare_paper.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+from cases import atomic_write_text
+
+
+def one_pass(args, label: str) -> dict:
+    from compare.report import write_report
+    from compare.series import aggregate, expand, run_plan
+    from compare.store import Store
+
+    store = Store.at(args.out)
+    before = [e for e in store.entries() if e.finished]
+    t = {}
+    t0 = time.perf_counter()
+    plan = expand(args.names, layout_seeds=args.layout_seeds, packings=args.packings)
+    t["expand_s"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    from compare.series import render_layout
+
+    items = run_plan(plan, tuple(args.solver), store, resolution=args.resolution, workers=args.workers,
+                     progress=not args.quiet, vtk=(render_layout(plan),))
+    t["runs_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    res = aggregate(plan, tuple(args.solver), items, args.resolution)
+    t["aggregate_s"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    res.wall_s = time.perf_counter() - t0
+    write_report(res, args.out)
+    t["report_s"] = time.perf_counter() - t3
+    t["total_s"] = time.perf_counter() - t0
+    per_solver = {}
+    for s in args.solver:
+        done = [it for it in items if it.solver == s and it.status == "done"]
+        recs = [res.records[(it.solver, it.member, it.seed)] for it in done]
+        per_solver[s] = {"computed": len(done), "reused": sum(1 for it in items if it.solver == s and it.status == "reused"),
+                         "failed": sum(1 for it in items if it.solver == s and it.status == "failed"),
+                         "run_wall_sum_s": sum(r.wall_s or 0.0 for r in recs),
+                         "run_wall_median_s": sorted(r.wall_s or 0.0 for r in recs)[len(recs) // 2] if recs else None}
+    return {"pass": label, "store_finished_before": len(before), "stages": t, "solvers": per_solver}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("names", nargs="*", default=["paper"], help="series / cases (default: paper)")
+    ap.add_argument("--resolution", default="coarse")
+    ap.add_argument("--solver", action="append", default=None, help="repeatable; default both")
+    ap.add_argument("--layout-seeds", type=int, default=3)
+    ap.add_argument("--packings", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", required=True, help="output tree (its store: OUT/store unless DTRS_STORE is set)")
+    ap.add_argument("--no-rerun", action="store_true", help="skip the second pass with the full store")
+    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--json", default=str(Path(__file__).with_suffix(".json")))
+    args = ap.parse_args(argv)
+    args.solver = args.solver or ["dem", "fem"]
+    passes = [one_pass(args, "as found")]
+    if not args.no_rerun:
+        passes.append(one_pass(args, "full store"))
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).parent).stdout.strip()
+    except OSError:
+        commit = None
+    row = {"names": args.names, "resolution": args.resolution, "solvers": args.solver,
+           "layout_seeds": args.layout_seeds, "packings": args.packings, "workers": args.workers,
+           "cpus": os.cpu_count(), "load_avg_at_end": os.getloadavg(), "python": platform.python_version(),
+           "commit": commit, "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "passes": passes,
+           "targets": {"empty_store_s": 1800, "full_store_s": 30}}
+    for p in passes:
+        st = p["stages"]
+        print(f"{p['pass']:12s} (store held {p['store_finished_before']} runs): " +
+              ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
+        for s, v in p["solvers"].items():
+            print(f"  {s}: {v['computed']} computed ({v['run_wall_sum_s']:.0f} s summed), {v['reused']} reused, "
+                  f"{v['failed']} failed")
+    atomic_write_text(args.json, json.dumps(row, indent=1))
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
