@@ -52,7 +52,8 @@ def one_pass(args, label: str) -> dict:
     for s in args.solver:
         done = [it for it in items if it.solver == s and it.status == "done"]
         recs = [res.records[(it.solver, it.member, it.seed)] for it in done]
-        per_solver[s] = {"computed": len(done), "reused": sum(1 for it in items if it.solver == s and it.status == "reused"),
+        per_solver[s] = {"computed": len(done),
+                         "reused": sum(1 for it in items if it.solver == s and it.status == "reused"),
                          "failed": sum(1 for it in items if it.solver == s and it.status == "failed"),
                          "run_wall_sum_s": sum(r.wall_s or 0.0 for r in recs),
                          "run_wall_median_s": sorted(r.wall_s or 0.0 for r in recs)[len(recs) // 2] if recs else None}

@@ -141,7 +141,8 @@ def plot_forces(res: SeriesResult, names: list[str], path: Path) -> Path:
                 if rec.force_n:
                     ax.plot(rec.deflection_mm, rec.force_n, color=COLOURS.get(s), lw=1.1,
                             ls="-" if s == "fem" else ("--", ":", "-.")[k % 3],
-                            label=f"{s}" + (f" packing {sd}" if s == "dem" else "") + f" ({_f(rec.trs_mpa, '.0f')} MPa)")
+                            label=f"{s}" + (f" packing {sd}" if s == "dem" else "")
+                            + f" ({_f(rec.trs_mpa, '.0f')} MPa)")
         ax.set_title(member if member == name else f"{name}: {member}", fontsize=8)
         ax.set_xlabel("loading-pin travel (mm)", fontsize=8)
         ax.set_ylabel("force (N)", fontsize=8)
@@ -306,7 +307,8 @@ def _iv_text(iv: dict | None) -> str:
 def summary_table(agr: dict) -> str:
     """The console summary: D_TRS per case and solver with intervals, the paper beside."""
     sv = agr["solvers"]
-    head = f"{'case':38s} {'L_tot':>6s} " + " ".join(f"{s + ' D_TRS %':>22s}" for s in sv) + f" {'PFC2D':>6s} {'K d/f':>6s}"
+    head = (f"{'case':38s} {'L_tot':>6s} " + " ".join(f"{s + ' D_TRS %':>22s}" for s in sv)
+            + f" {'PFC2D':>6s} {'K d/f':>6s}")
     lines = [head, "-" * len(head)]
     for name, c in agr["cases"].items():
         lines.append(f"{name[:38]:38s} {c['l_total_mm']:6.0f} "
@@ -485,7 +487,8 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
         apart = [c["crack_path_mean_mm"] for c in both if c["crack_path_mean_mm"] is not None]
         lines += ["", f"Stiffness K_dem / K_fem over {len(both)} cases: median "
                       f"{statistics.median(c['stiffness_ratio'] for c in both):.2f}"
-                  + (f"; crack paths apart (mean distance) median {statistics.median(apart):.2f} mm." if apart else ".")]
+                  + (f"; crack paths apart (mean distance) median {statistics.median(apart):.2f} mm."
+                     if apart else ".")]
     lines += ["", "## Per case, per series, per claim", ""] + _md_tables(agr)
     lines += ["", "## The paper's inconsistencies", ""]
     for i in agr["paper_inconsistencies"]:

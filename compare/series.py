@@ -255,8 +255,8 @@ def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coa
         else:
             client = Client(scheduler)
         try:
-            # the slow segments first (by grain count), so the matrix bars do not leave one worker idle at the end
-            order = sorted(todo, key=lambda j: -get_layout(j[1]).count)
+            # in the plan's order, the matrix bars first: a sweep stopped early leaves whole cases and sigma0
+            order = todo
             futures = [client.submit(_task, str(store.root), s, m, "bend", resolution, sd, params.get(s), force,
                                      vtk is True or m in vtk, pure=False, priority=-k)
                        for k, (s, m, sd) in enumerate(order)]

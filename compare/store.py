@@ -169,7 +169,8 @@ class Store:
         return rec if same else None
 
     def run(self, case: str | Layout, solver: str, test: str = "bend", resolution: str = "coarse", seed: int = 0,
-            params=None, force: bool = False, progress: bool = False, vtk: bool = True) -> tuple[ResultRecord, bool, Path]:
+            params=None, force: bool = False, progress: bool = False,
+            vtk: bool = True) -> tuple[ResultRecord, bool, Path]:
         """The stored record of this run, or run it now into its entry folder; returns (record, reused, folder)."""
         from .runner import check_run_args
 

@@ -244,7 +244,8 @@ def scatter_verdict(claim: int, case: CaseData, solver: str) -> Verdict:
     if len(groups) < 2:
         return Verdict(claim, solver, "not run", f"{len(groups)} layouts with results; scatter needs two", nums)
     nums.update(std_over_layouts=float(np.std(means, ddof=1)), range=[min(means), max(means)])
-    how = f"std {nums['std_over_layouts']:.1f} %, range {min(means):.1f} to {max(means):.1f} % over {len(means)} layouts"
+    how = (f"std {nums['std_over_layouts']:.1f} %, range {min(means):.1f} to {max(means):.1f} % "
+           f"over {len(means)} layouts")
     if solver not in STOCHASTIC:
         if np.ptp(means) > 0:
             return Verdict(claim, solver, "supported", f"layouts differ (deterministic runs): {how}", nums)
