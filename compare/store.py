@@ -21,7 +21,6 @@ current ones); ``dtrs store gc`` deletes stale entries and unfinished folders.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import os
@@ -35,12 +34,18 @@ from cases.result import RESOLUTIONS, SOLVERS, TESTS
 ENV_VAR = "DTRS_STORE"
 RESULT_FILE = "result.json"
 KEY_FILE = "key.json"
-#: fem modules that cannot change a run's numbers (errors, the VTK writer); every other fem source is hashed
-_FEM_NUMBERLESS = ("errors.py", "vtk.py", "calibrate.py")
 
 
 class StoreError(CasesError):
     """A store that cannot be located or an entry that cannot be read."""
+
+
+def _solver_api(solver):
+    if solver not in SOLVERS:
+        raise StoreError(f"solver = {solver!r}: allowed {list(SOLVERS)}")
+    from .runner import solver_api
+
+    return solver_api(solver)
 
 
 def store_root(out: str | Path | None = None) -> Path:
@@ -53,30 +58,9 @@ def store_root(out: str | Path | None = None) -> Path:
     return Path(out) / "store"
 
 
-@functools.lru_cache(maxsize=None)
-def _fem_code_hash() -> str:
-    import fem
-
-    root = Path(fem.__file__).parent
-    h = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        rel = path.relative_to(root).as_posix()
-        if rel in _FEM_NUMBERLESS:
-            continue
-        h.update(rel.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
-
-
 def code_hash(solver: str, test: str) -> str:
-    """Hash of the solver's sources that decide a ``test`` run's numbers (read once per process)."""
-    if solver == "dem":
-        from dem.api import code_hash as dem_code_hash
-
-        return dem_code_hash(test)
-    if solver == "fem":
-        return _fem_code_hash()
-    raise StoreError(f"solver = {solver!r}: allowed {list(SOLVERS)}")
+    """Hash of the solver's sources that decide a ``test`` run's numbers (its api's ``code_hash``)."""
+    return _solver_api(solver).code_hash(test)
 
 
 @dataclass(frozen=True)
@@ -96,12 +80,6 @@ class RunKey:
         return f"{self.solver}/{self.test}-{self.digest}"
 
 
-def _solver_api(solver):
-    from .runner import solver_api
-
-    return solver_api(solver)
-
-
 def run_key(layout: Layout, solver: str, test: str = "bend", resolution: str = "coarse", seed: int = 0,
             params=None) -> RunKey:
     """The key of one run (cheap: hashes, no meshing or packing)."""
@@ -114,10 +92,8 @@ def run_key(layout: Layout, solver: str, test: str = "bend", resolution: str = "
     api = _solver_api(solver)
     p_hash = api.params_hash(params, resolution)
     c_hash = code_hash(solver, test)
-    if solver == "dem":
-        from dem.api import run_key as dem_run_key
-
-        digest = dem_run_key(layout, test, resolution, seed, params)
+    if hasattr(api, "run_key"):   # the DEM: its own run-cache key, so its calibration cache and the store agree
+        digest = api.run_key(layout, test, resolution, seed, params)
     else:
         text = json.dumps({"layout": layout.content_hash(), "solver": solver, "test": test,
                            "resolution": resolution, "seed": seed, "params": p_hash, "code": c_hash}, sort_keys=True)

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from . import params as P
 from .packing import check_resolution
-from .record import GRAIN_MODELS, TESTS, run, run_cache_key
+from .record import GRAIN_MODELS, TESTS, _check_inputs, _code_hash, run, run_cache_key
 
-__all__ = ["GRAIN_MODELS", "TESTS", "calibrate", "params_hash", "run", "run_cache_key"]
+__all__ = ["GRAIN_MODELS", "TESTS", "calibrate", "code_hash", "params_hash", "run", "run_cache_key", "run_key"]
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None,

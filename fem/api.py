@@ -7,10 +7,18 @@ field, the value and what is allowed, before any mesh is built.
 
 from __future__ import annotations
 
+import functools
+import hashlib
+from pathlib import Path
+
 from . import params as params_mod
 from .record import TESTS, run
 
-__all__ = ["TESTS", "calibrate", "params_hash", "run"]
+__all__ = ["TESTS", "calibrate", "code_hash", "params_hash", "run"]
+
+#: fem modules that cannot change a run's numbers (errors, the VTK writer, the calibration driver, this
+#: front door); every other source of the package is hashed by :func:`code_hash`
+_NUMBERLESS_SOURCES = ("api.py", "calibrate.py", "errors.py", "vtk.py")
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True) -> dict:
@@ -24,3 +32,21 @@ def params_hash(params=None, resolution="coarse") -> str:
     """The params_hash a run with these parameters records (for resuming work)."""
     p, _ = params_mod.load(params)
     return params_mod.params_hash(p)
+
+
+@functools.lru_cache(maxsize=None)
+def code_hash(test: str = "bend") -> str:
+    """Hash of the FEM sources that can decide a run's numbers (every module of the package but
+    :data:`_NUMBERLESS_SOURCES`; the same for every test), read once per process; compare.store keys
+    its FEM entries on it, so an edit of the solver never serves a stale record."""
+    if test not in TESTS:
+        raise ValueError(f"test = {test!r}: allowed {list(TESTS)}")
+    root = Path(__file__).parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root).as_posix()
+        if rel in _NUMBERLESS_SOURCES:
+            continue
+        h.update(rel.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
