@@ -15,10 +15,10 @@ import os
 
 from . import params as P
 from .packing import check_resolution
-from .record import GRAIN_MODELS, TESTS, run, run_cache_key
+from .record import GRAIN_MODELS, TESTS, _check_inputs, _code_hash, run, run_cache_key
 
 __all__ = ["COMPARE_PACKINGS", "GRAIN_MODELS", "SEEDED", "TESTS", "add_cli_options", "calibrate", "cli_options",
-           "default_seeds", "params_hash", "run", "run_cache_key", "set_threads"]
+           "code_hash", "default_seeds", "params_hash", "run", "run_cache_key", "run_key", "set_threads"]
 
 #: a run's numbers depend on its seed: the seed draws the packing
 SEEDED = True
@@ -28,7 +28,6 @@ SEEDED = True
 #: docs/validation-dem.md), so both run three, as their calibrations do; fine runs one (a fine bend
 #: takes about an hour on two threads)
 COMPARE_PACKINGS = {"coarse": 3, "default": 3}
-
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None,
               fit_ucs=False, packings=None, workers=None, scheduler=None, softening=True) -> dict:
@@ -149,3 +148,15 @@ def cli_options(command: str, args) -> dict:
                 "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs,
                 "packings": args.packings, "workers": args.workers, "scheduler": args.scheduler}
     return {}
+
+def code_hash(test: str = "bend") -> str:
+    """Hash of the DEM sources that decide a ``test`` run's numbers (the ``code`` field of
+    :func:`run_cache_key`); compare.store keys its DEM entries on it."""
+    return _code_hash(test)
+
+
+def run_key(layout, test="bend", resolution="coarse", seed=0, params=None) -> str:
+    """:func:`run_cache_key` of a :func:`run` with the default grain model and protocol (the key
+    compare.store files the run under, so the store and the calibration's run cache share one rule)."""
+    layout, level, _ = _check_inputs(layout, test, resolution, seed, params, "clump")
+    return run_cache_key(layout, test, resolution, seed, level, "clump", None)
