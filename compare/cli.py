@@ -12,6 +12,7 @@
                                     per claim, report.md / report.html / agreement.json
     dtrs store ls|gc                the result store of both solvers: list, delete stale runs
     dtrs grit                       DEM and FEM grit shear at H = 230/280 um over orientation
+    dtrs diagnose MEASURED.csv      what the model gets wrong, its cause, the gain (compare/diagnose)
 
 Every subcommand takes --help; --json prints machine-readable output.
 A bad case name, spec or file exits with status 2 and a message that names
@@ -472,6 +473,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_cal.add_argument("--json", action="store_true")
     _add_solver_options("calibrate", p_cal)
     p_cal.set_defaults(func=cmd_calibrate)
+
+    from compare.diagnose.command import add_parser as add_diagnose_parser
+
+    add_diagnose_parser(sub)
     return parser
 
 
