@@ -25,9 +25,12 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="where the diagnosis files go")
     p.add_argument("--store", metavar="DIR", help="model-run store (default: DIR/runs); runs found there are reused")
     p.add_argument("--mechanisms", metavar="NAME,...",
-                   help=f"a subset of the catalogue (default all: {','.join(MECHANISMS)})")
+                   help=f"a subset of the catalogue (default all: {','.join(MECHANISMS)}); 'none': only the "
+                        "discrepancy test")
     p.add_argument("--layout-seeds", type=int, default=2, metavar="K",
                    help="layouts per random/mix recipe for the layout spread (default 2)")
+    p.add_argument("--no-grit-orientations", action="store_true",
+                   help="a grit case as its one layout (default: the mean over its six orientations)")
     p.add_argument("--refine-cases", type=int, default=1, metavar="K",
                    help="cases rerun one resolution finer for the numerical uncertainty (default 1; 0: none)")
     p.add_argument("--numerical-rel", type=float, metavar="X",
@@ -54,7 +57,9 @@ def cmd_diagnose(args) -> int:
 
     rows = load_measured(args.file)
     mechs = None
-    if args.mechanisms:
+    if args.mechanisms == "none":
+        mechs = []  # the discrepancy test alone
+    elif args.mechanisms:
         mechs = [m.strip() for m in args.mechanisms.split(",") if m.strip()]
     if args.bootstrap < 19:
         raise DiagnoseError(f"--bootstrap = {args.bootstrap}: allowed >= 19 (a p-value below 0.05 needs 19 replicates)")
@@ -66,6 +71,7 @@ def cmd_diagnose(args) -> int:
                  layout_seeds=args.layout_seeds, refine_cases=args.refine_cases, assumed_cv=args.assumed_cv,
                  scheduler=args.scheduler, workers=args.workers, bootstrap=args.bootstrap, seed=args.seed,
                  screen=args.screen, numerical_rel=args.numerical_rel,
+                 grit_orientations=not args.no_grit_orientations,
                  progress=not args.quiet)
     j = write(d, out)
     if args.json:

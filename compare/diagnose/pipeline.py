@@ -68,16 +68,18 @@ class Row:
     layouts: list = field(default_factory=list)  # baseline values per layout seed
 
 
-def _seeded_specs(case: str, k: int) -> list[str]:
-    """The case and k - 1 further layouts of its recipe (random and mix specs: other seeds)."""
+def _seeded_specs(case: str, k: int, grit_orientations: bool = True) -> list[str]:
+    """The case and k - 1 further layouts of its recipe (random and mix specs: other seeds); a grit case
+    and its other orientations (``grit_orientations``)."""
     lay = get_layout(case)
     spec = lay.spec or case
     try:
         p = parse_spec(spec)
     except CasesError:
         return [case]
-    if p.kind == "grit" and k > 1:
-        # a grit test's unknown layout is its orientation: the set the calibration averages over
+    if p.kind == "grit" and grit_orientations:
+        # a grit test's unknown layout is its orientation: always the set the calibration averages over (the
+        # model's grit force is defined as that mean)
         from cases.generators import GRIT_ANGLES_DEG
 
         base = {q: v for q, v in p.params.items() if q != "angle_deg"}
@@ -209,7 +211,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
              mechanisms: list[str] | None = None, layout_seeds: int = 2, refine_cases: int = 1,
              assumed_cv: float | None = None, scheduler: str | None = None, workers: int | None = None,
              bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "all",
-             numerical_rel: float | None = None) -> Diagnosis:
+             numerical_rel: float | None = None, grit_orientations: bool = True) -> Diagnosis:
     """The whole diagnosis of measured rows (see the module docstring); ``screen``: "all" runs every value of
     the screening grid, "far" only its far end (a linear surrogate, half the screening runs)."""
     if screen not in ("all", "far"):
@@ -250,7 +252,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
     for k, r in enumerate(rows):
         if r.role != "test":
             continue  # a calibration target agrees by construction: not rerun, not tested
-        for spec in _seeded_specs(r.case, layout_seeds):
+        for spec in _seeded_specs(r.case, layout_seeds, grit_orientations):
             jobs.append((spec, None, None, solver, r.test, resolution, str(store), r.field))
             where.append(k)
     refine = [k for k, r in enumerate(rows) if r.role == "test"][:refine_cases]
@@ -366,7 +368,8 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                  "rmse_in_sample_rerun": float(np.sqrt(np.mean((y - full) ** 2))),
                  "surrogate_error_max_rel": float(np.max(np.abs(full / c.pred - 1.0)))}
     settings = {"mechanisms": mechanisms, "layout_seeds": layout_seeds, "refine_cases": refine_cases,
-                "assumed_cv": assumed_cv, "numerical_rel": numerical_rel, "screen": screen, "bootstrap": bootstrap,
+                "assumed_cv": assumed_cv, "numerical_rel": numerical_rel,
+                "grit_orientations": grit_orientations, "screen": screen, "bootstrap": bootstrap,
                 "alpha": stats.ALPHA, "seed": seed,
                 "store": str(store), "features": list(FEATURES),
                 "screen_grid": {m: _nodes(m, screen).tolist() for m in mechanisms}}
