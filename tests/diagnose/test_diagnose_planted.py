@@ -46,9 +46,17 @@ def test_stored_runs_sane(stored):
     assert len(stored.surrogates()) >= 1
 
 
+#: planted mechanisms the pipeline does not yet find on these four cases, with what was measured
+#: (tests/diagnose/data/fem_runs.json; docs/diagnosis.md, "Tests"). strict: a pass turns the suite red, so the
+#: entry is removed when the method or the data set improves.
+KNOWN_MISSES: dict[str, str] = {}
+MECHANISMS = ["thermal_residual", "porous_halo", "size_dependent_interface", "shear_weak_interface", "stiff_matrix",
+              "tensile_face_grains", "clustered_grains"]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("mech", ["thermal_residual", "porous_halo", "size_dependent_interface",
-                                  "shear_weak_interface", "stiff_matrix", "tensile_face_grains", "clustered_grains"])
+@pytest.mark.parametrize("mech", [pytest.param(m, marks=pytest.mark.xfail(strict=True, reason=KNOWN_MISSES[m]))
+                                  if m in KNOWN_MISSES else m for m in MECHANISMS])
 def test_planted_mechanism_is_named_and_gain_halved(stored, mech):
     truth = stored.hidden(mech)
     if truth is None or mech not in stored.surrogates():

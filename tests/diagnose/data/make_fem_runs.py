@@ -61,10 +61,30 @@ def _one(job):
                 termination=rec.extra.get("termination"), elapsed_s=time.perf_counter() - t0)
 
 
+def _stored(job) -> bool:
+    """Whether the store holds the finished run of job (the same test run_case does)."""
+    from cases.mechanisms import extend
+    from compare.diagnose.runs import _key, base_constants, extended_params
+
+    case, mech, theta, role, store = job
+    layout, p = CASES[case](), solver_params("fem")
+    if role == "outside":
+        p = copy.deepcopy(p)
+        p["matrix"]["ft_mpa"] *= OUTSIDE_FT_FACTOR
+    elif mech is not None:
+        ext = extend(layout, mech, theta, base_constants("fem", p))
+        layout, p = ext.layout, extended_params("fem", p, ext)
+    return (Path(store) / f"fem-bend-coarse-{_key(layout, 'fem', 'bend', 'coarse', p)}" / "result.json").is_file()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--store", required=True)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--stored-only", action="store_true",
+                    help="write the JSON from the runs already in --store; run nothing")
+    ap.add_argument("--out", default=str(OUT), help=f"the JSON written (default {OUT.name} beside this script)")
+    ap.add_argument("--runs-note", default="", help="provenance of stored runs made by other code, recorded as is")
     args = ap.parse_args(argv)
     # in the order they are needed, so that an interrupted make leaves the most useful set
     jobs = [(c, None, None, "baseline", args.store) for c in CASES]
@@ -104,12 +124,15 @@ def main(argv=None):
                                "worktree_dirty": dirty, "command": " ".join(sys.argv),
                                "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                                "solver": "fem", "resolution": "coarse", "test": "bend",
-                               "outside_effect": f"matrix.ft_mpa x {OUTSIDE_FT_FACTOR}"},
+                               "outside_effect": f"matrix.ft_mpa x {OUTSIDE_FT_FACTOR}",
+                               "stored_only": args.stored_only, "runs_note": args.runs_note},
                 "cases": {k: f().to_dict() for k, f in CASES.items()}, "hidden": HIDDEN, "jitter_misfit": JITTER_MISFIT,
                 "runs": rows}
-        atomic_write_text(OUT, json.dumps(data, indent=1))
+        atomic_write_text(Path(args.out), json.dumps(data, indent=1))
 
     todo = [j for kind, j in keep if kind == "run"]
+    if args.stored_only:
+        todo = [j for j in todo if _stored(j)]
     print(f"{len(todo)} runs, {len(keep) - len(todo)} equal to the baseline", flush=True)
     with ProcessPoolExecutor(args.workers) as pool:
         futs = {pool.submit(_one, j): j for j in todo}
