@@ -6,7 +6,7 @@
     .venv/bin/python bench/dem_ab.py --base-root /path/to/other/checkout --bend verify-30-40-c50:coarse
         [--rounds 3] [--out bench/dem_ab_bend.json]
 
-Whole-run timings on this shared VM move by up to 40 % between minutes (docs/dem-speed.md), more
+Whole-run timings on this shared VM move by up to 40 % between minutes (docs/speed.md), more
 than most changes to the step. This benchmark removes most of that: the other checkout's ``dem``
 is copied into a temporary folder as package ``dem_base`` (its imports are relative, so it runs
 beside this checkout's ``dem``), both build the same layout at the same level (shipped parameters

@@ -3,7 +3,7 @@
     .venv/bin/python bench/dem_bar_cracks.py [--resolution coarse] [--seeds 0,1,2] [--out FILE]
 
 The DEM bar's TRS scatters by about +-26 % between packings at coarse and at default
-(docs/dem.md, Results per level). This prints, for each packing, the TRS, where and when the first
+(docs/validation.md). This prints, for each packing, the TRS, where and when the first
 bond broke (initial position, mm; the midspan is at x = 15 mm, the supports at 2.5 and 27.5 mm), the
 ratio of the bending moment there to the midspan's, and the crack path's ends; and writes them as
 JSON (default ``bench/dem_bar_cracks_<resolution>.json``). Shipped parameters, the CLI's bend.

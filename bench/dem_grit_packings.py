@@ -8,7 +8,7 @@ Table 3 on N packings (seeds 0 .. N-1), six orientations each, one parameter lev
 the H = 230 um mean over the packings is the lab's 70.5 N (dem.calibrate.solve_scale, within 2 %,
 at most four iterates), then runs H = 280 um; ``--write-params`` saves that parameter file
 (for ``dtrs run verify-30-40-c50 --solver dem --params FILE``). A diagnosis of the H = 280 um miss, not a
-calibration: R = 0.25 brings the ratio to 0.984 +- 0.072 (docs/dem.md, Grit shear).
+calibration: R = 0.25 brings the ratio to 0.984 +- 0.072 (docs/validation.md).
 
 Prints each packing's means, then the means over packings with their standard errors
 (dem.levels.packing_standard_error: the packing is the independent draw), the force ratio
@@ -18,7 +18,7 @@ cache ($DTRS_CACHE/calibration/dem, as the calibration's), so a rerun resumes.
 
 Measured 2026-12-14 09:40-09:47 UTC with the coarse level of 09:15 (boundary 0.2284 GPa), twelve
 packings: H = 230 um 61.1 +- 4.1 N, H = 280 um 48.0 +- 2.7 N, ratio 0.786 +- 0.069 (bootstrap
-0.669-0.928): the miss is real; docs/dem.md, Grit shear. With the shipped coarse level of 09:59
+0.669-0.928): the miss is real; docs/validation.md. With the shipped coarse level of 09:59
 (boundary 0.2635 GPa, fitted on these twelve): 70.5 +- 4.7 / 55.4 +- 3.1 N, ratio 0.786 +- 0.068
 (bootstrap 0.670-0.927), 90 s on one core with a warm JIT (bench/dem_grit_packings.json).
 """

@@ -14,7 +14,7 @@ its spinning at the region's barrier, i.e. waiting for the other thread or for t
 
 A developer's tool, not a target check: it needs the ``perf`` program (linux-perf) and
 permission to sample (``kernel.perf_event_paranoid`` <= 2 for one's own processes). It found
-(2026-12-15, docs/dem-speed.md) the scalar zeroing and contact-sum loops that took 40 % of the
+(2026-12-15, docs/speed.md) the scalar zeroing and contact-sum loops that took 40 % of the
 region's own code. Prints and writes JSON.
 """
 

@@ -75,7 +75,7 @@ def solver_table(kff, rhs):
                 x = fac(rhs)
                 t_sol = best_of(lambda: fac(rhs))[0]
             # the same without the cap: CHOLMOD's compiled-in num_threads(4) OpenMP regions and the
-            # OpenBLAS's own thread count (docs/fem.md, Speed)
+            # OpenBLAS's own thread count (docs/speed.md)
             t_free, fac_free = best_of(lambda: an.cholesky(kff))
             t_sol_free = best_of(lambda: fac_free(rhs))[0]
         rows["cholmod"] = {"factor_s": t, "factor_with_analysis_s": t_full, "solve_s": t_sol,

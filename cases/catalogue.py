@@ -135,7 +135,7 @@ def grit_orientation_set(case_or_spec: str, angles_deg: tuple[float, ...] | None
     """A grit case (``grit-h230``, ``grit:h_um=...``) at each orientation of
     ``angles_deg`` (default :data:`cases.generators.GRIT_ANGLES_DEG`), same
     exposure and size. The solvers calibrate and verify the boundary on the
-    mean critical force over this set (docs/cases.md says why)."""
+    mean critical force over this set (docs/user-guide.md, Spec strings, says why)."""
     text = case_or_spec.strip() if isinstance(case_or_spec, str) else case_or_spec
     spec_text = CASES[text].spec if isinstance(text, str) and text in CASES else text
     spec = parse_spec(spec_text) if isinstance(spec_text, str) else None

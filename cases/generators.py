@@ -365,7 +365,7 @@ def grit(h_um: float, size_um: float = 550.0, angle_deg: float = 0.0, **layout_k
     30 deg a vertex points up, d/sqrt(3) above it. The out-of-plane thickness
     used to turn the 2D line force into a 3D force is the grain's own width
     d (a grain as thick as it is wide); a modelling choice, documented in
-    docs/cases.md.
+    docs/user-guide.md.
     """
     size_um = _check_size(size_um, "grit")
     if not isinstance(angle_deg, (int, float)) or not math.isfinite(angle_deg):
@@ -390,7 +390,7 @@ def grit_orientations(h_um: float, size_um: float = 550.0,
     critical force depends strongly on whether its widest section sits
     below the bond level (undercut) or above it. Calibrating and verifying
     on the mean over one period of orientations removes that arbitrary
-    choice (docs/cases.md has the measured spread).
+    choice (docs/user-guide.md has the measured spread).
     """
     if not angles_deg:
         raise LayoutError("grit_orientations: angles_deg is empty: give at least one angle")

@@ -68,7 +68,7 @@ class Grain:
 
     @property
     def circle_perimeter_mm(self) -> float:
-        """pi d: the paper's L_total figures are close to this (see DESIGN.md)."""
+        """pi d: the paper's L_total figures are close to this (docs/user-guide.md, The specimen)."""
         return math.pi * self.size_mm
 
     @property

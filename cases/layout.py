@@ -8,7 +8,7 @@ in a 30 x 6 mm section).
 Total contact length L_total: the code reports the true perimeter of the
 across-flats hexagons, sum 2 sqrt(3) d (``l_total_mm``), and beside it the
 circle convention sum pi d (``l_total_circle_mm``) that the paper's figures
-are close to (within about 4 %; see docs/cases.md).
+are close to (within about 4 %; see docs/user-guide.md).
 """
 
 from __future__ import annotations

@@ -97,7 +97,7 @@ class Specimen:
         d = F L^3 / (48 E I) with I = b h^3 / 12, so E = k L^3 / (4 b h^3).
         Read from loading-pin travel it is the lab's "bending E" (an
         apparent modulus: shear, indentation at the pins and, in the lab,
-        fixture compliance all lower it; docs/cases.md).
+        fixture compliance all lower it; docs/user-guide.md).
         """
         return stiffness_n_per_mm * self.span_mm**3 / (4.0 * self.thickness_mm * self.height_mm**3) * 1e-3
 

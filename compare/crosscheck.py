@@ -103,7 +103,7 @@ def crosscheck(case: str = "verify-30-40-c50", resolution: str = "coarse", out_r
 
     ``seeds``: the DEM's packings (each solver whose api is ``SEEDED`` runs every seed; its summary holds
     the means, each seed's values and their spread); the FEM runs once. One coarse DEM packing is one
-    draw: the matrix bar's TRS scatters by about +-27 % between packings (docs/dem.md, Refinement)."""
+    draw: the matrix bar's TRS scatters by about +-27 % between packings (docs/validation.md, Packing statistics)."""
     seeds = tuple(seeds)
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds = {list(seeds)!r}: allowed one or more distinct integers >= 0")

@@ -38,7 +38,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=No
     of them to start from instead of Table 4; ``cache`` keeps every finished run so a rerun resumes;
     ``only="diamond"`` runs just the diamond family's step (Table 2) on levels the file holds;
     ``fit_ucs`` fits the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off by default: at coarse
-    it costs the Table 5 segment a quarter of its strength, docs/dem.md); ``packings`` fits the matrix
+    it costs the Table 5 segment a quarter of its strength, docs/validation-dem.md); ``packings`` fits the matrix
     bar's E and TRS on their mean over that many packings (None: the level's default,
     :data:`dem.calibrate.DEFAULT_PACKINGS`, what the shipped file used: 3 at coarse, 1 at default);
     ``workers`` / ``scheduler``: the independent runs on a dask LocalCluster of that many processes or on

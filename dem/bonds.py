@@ -21,7 +21,8 @@ moment are incremental, kept in the bond's rotating local frame, which in 2D
 is a scalar each. Sign convention: F_n > 0 is tension. The force on B is
 -F_n n + F_s t with n = (x_B - x_A)/d and t = (-n_y, n_x); torques are
 -F_s r_A - M on A and -F_s r_B + M on B, which makes the work of the pair
-exactly minus the change of its spring energy (see tests/dem/test_energy.py).
+exactly minus the change of its spring energy
+(tests/dem/test_integration.py::test_energy_conserved_without_damping).
 """
 
 from __future__ import annotations
@@ -388,12 +389,11 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
     (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass.
 
     The body is written out in the loop, not called: a serial numba loop that calls a function
-    with twenty array arguments pays their reference counting on every call (measured 13 ms
-    instead of 1.1 ms a step for 40k bonds), ``inline="always"`` notwithstanding; and with the
-    law on scalars (:func:`bond_law`, which the threads' step inlines) this loop ran 4.6 % slower
-    (coarse segment, one thread, 175 against 168 us a step, interleaved in one process,
-    2026-12-14 night), so the one-thread step keeps its own copy of the same operations
-    (tests/dem/test_kernels_equivalence.py holds both to the reference, bit for bit)."""
+    with twenty array arguments pays their reference counting on every call, an order of magnitude
+    more than the pass itself, ``inline="always"`` notwithstanding; and with the law on scalars
+    (:func:`bond_law`, which the threads' step inlines) this loop ran slower on one thread in the
+    interleaved A/B of bench/dem_ab.py, so the one-thread step keeps its own copy of the same
+    operations (tests/dem/test_kernels_equivalence.py holds both to the reference, bit for bit)."""
     for b in prange(bi.shape[0]):
         i = bi[b]
         j = bj[b]
@@ -484,5 +484,5 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, c_fs, ta
 #: error_model="numpy": no zero test before each of the pass's six divisions (numba's default puts one
 #: there to raise ZeroDivisionError). Two bonded discs at zero distance give non-finite forces, and the
 #: engine's check after the chunk stops the run with DemInstabilityError (tests/dem/test_integration.py).
-#: A/B 0.972-0.980 (coarse one and two threads, default two; 2026-12-15, states equal)
+#: Faster in the A/B of bench/dem_ab.py at one and two threads, with equal states.
 bond_pass = njit(cache=True, error_model="numpy")(_bond_pass)

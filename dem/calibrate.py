@@ -10,7 +10,7 @@ parallel bonds only, E_pb = E_c) or ``table4`` (Table 4 as read: stiff, weak
 contact bonds with E_c = 10 E_pb beside soft, strong parallel bonds). With
 ``table4`` the coarse matrix bar's TRS went 245 / 531 / 614 MPa at
 sigma_pb = 3e8 / 6.8e8 / 7.6e8 Pa and did not fail within 6 mm of pin
-travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/dem.md).
+travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/model-dem.md, Parameter file).
 
 1. **Moduli.** The lab E is a bending modulus read from the crosshead
    (loading-pin) travel of the three-point bend (Table 1, "Ec"), so the
@@ -42,7 +42,7 @@ travel at 1.37e9 and 1.52e9 Pa, so 1120 MPa was out of reach (docs/dem.md).
    ``cases.catalogue.grit_orientation_set`` and the level's packings
    ``GRIT_PACKINGS`` (twelve at coarse: a coarse grain holds 9-21 boundary
    bonds, so one packing is one noisy draw, and three left a standard error
-   of 8 N; docs/dem.md, Grit shear, has the per-angle, per-packing numbers).
+   of 8 N; ``python -m dem.levels --grit LEVEL`` prints the per-angle, per-packing numbers).
 
 The matrix steps 1-2 run on ``DEFAULT_PACKINGS`` of the level (three at
 coarse and default) unless ``packings`` says otherwise: their readings are means over
@@ -77,9 +77,9 @@ DIAMOND_BOX_MM = 3.0
 VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment_trs_paper_pfc2d_mpa": 743.0,
           "grit_h280_paper_pfc2d_n": 68.0}
 #: packings (seeds) the grit-shear mean runs over, each at the six orientations, by level. The packing is
-#: the independent draw: at coarse the packings' means scatter with a std of 14 N (12 packings, 2026-12-14),
-#: so three give a standard error of 8 N (11 % of the 70.5 N target) and twelve 4 N (docs/dem.md, Grit
-#: shear); a default grit run costs about 4 x a coarse one (twelve packings on two workers: 72 runs an iterate
+#: the independent draw: at coarse the packings' means scatter with a std of 14 N (12 packings),
+#: so three give a standard error of 8 N (11 % of the 70.5 N target) and twelve 4 N (docs/validation.md,
+#: Packing statistics); a default grit run costs about 4 x a coarse one (twelve packings on two workers: 72 runs an iterate
 #: in about 4 minutes), a fine one 16 x
 GRIT_PACKINGS = {"coarse": 12, "default": 12, "fine": 3}
 
@@ -294,7 +294,7 @@ def start_level(structure: str) -> dict:
     """Table 4 starting values, in one of the bond structures.
 
     ``table4``: Table 4 as read (stiff weak contact bonds, E_c = 10 E_pb, plus strong soft parallel
-    bonds); ``pb_only``: no contact bonds and E_pb = E_c, the remedy we use (docs/dem.md: with
+    bonds); ``pb_only``: no contact bonds and E_pb = E_c, the remedy we use (docs/model-dem.md, Parameter file: with
     Table 4's structure the TRS saturated far below 1120 MPa within 6 mm of pin travel)."""
     if structure not in STRUCTURES:
         raise ValueError(f"structure = {structure!r}: allowed {list(STRUCTURES)}")
@@ -315,7 +315,7 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     packings: the matrix bar's E and TRS (steps 1 and 2) are fitted on their mean over this many packings
     (seeds ``seed`` .. ``seed + packings - 1``); 1, a single packing, is what the shipped file used. At
     coarse the bending reading scatters by 8 % between packings and seed 0 is the softest of four
-    (docs/dem.md, Refinement), so one packing fits the moduli to its own draw.
+    (docs/validation.md, Packing statistics), so one packing fits the moduli to its own draw.
 
     start: the family blocks to start from (default Table 4 in ``structure``), e.g. a coarser level's
     calibrated values: the same steps run from there (fewer iterations); the history says where it
@@ -606,8 +606,7 @@ def _existing(out_path) -> dict | None:
     path = Path(out_path)
     if not path.exists():
         return None
-    doc = json.loads(path.read_text())
-    P.validate(doc)
+    doc, _ = P.load(path)
     if doc.get("provenance", {}).get("written_by") != "dem.calibrate.calibrate":
         raise ValueError(f"out = {str(path)!r}: exists and was not written by dem.calibrate.calibrate; "
                          f"allowed a new path or a file this calibration wrote (its other levels are kept)")
@@ -616,8 +615,8 @@ def _existing(out_path) -> dict | None:
 
 #: packings the matrix bar's E and TRS are fitted on, by level, when ``packings`` is not given (what the
 #: shipped file used): at coarse the bar's TRS scatters by +-27 % between packings and seed 0 is the
-#: weakest of three (docs/dem.md, Refinement); at default the bending stiffness scatters by 1.9 % but the TRS
-#: by +-26 % (three packings, 2026-12-14 16:05: 929 / 1463 / 972 MPa), so default is fitted on three as well
+#: weakest of three (docs/validation.md, Packing statistics); at default the bending stiffness scatters by 1.9 % but the TRS
+#: by +-26 % (three packings: 929 / 1463 / 972 MPa), so default is fitted on three as well
 DEFAULT_PACKINGS = {"coarse": 3, "default": 3, "fine": 1}
 
 
@@ -723,8 +722,8 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
                 dates[lvl] = now["provenance"].get("level_dates_utc", {}).get(lvl, now["provenance"].get("date_utc"))
                 log(f"[{lvl}] kept from {out_path}")
     levels = {lvl: levels[lvl] for lvl in P.LEVELS if lvl in levels}
-    # the per-level provenance of the levels kept, as the file had it (the 16:05 default calibration of
-    # 2026-12-14 wrote only its own level's packings and grit seeds, dropping coarse's)
+    # the per-level provenance of the levels kept, as the file had it (a calibration of one level must
+    # not drop the other levels' packings and grit seeds)
     kept = now["provenance"] if now is not None else {}
     matrix_packings, seeds_used = {}, {}
     for lvl in levels:

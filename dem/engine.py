@@ -36,7 +36,7 @@ DEFAULT_ALPHA = 0.7       # local damping (PC2004 use 0.7)
 DEFAULT_SAFETY = 0.8      # dt = safety * dt_crit (PFC's per-particle estimate)
 SPECTRAL_SAFETY = 0.7     # dt = safety * 2 / omega_max (velocity-Verlet's limit, dem.stability)
 TIMESTEP_RULES = ("pfc", "spectral")
-DEFAULT_TIMESTEP = "spectral"   # docs/dem.md, Timestep: 1.3-1.4 x fewer steps than "pfc", peaks within 0.3 %
+DEFAULT_TIMESTEP = "spectral"   # docs/model-dem.md, Timestep: 1.3-1.4 x fewer steps than "pfc", peaks within 0.3 %
 SKIN_FACTOR = 0.2         # Verlet skin, fraction of the mean radius
 
 
@@ -91,7 +91,7 @@ class Simulation:
         # rotational density scaling: the discs' polar moments times inertia_scale (mass untouched). The
         # stiffest modes of the packing are the discs' rotations, so it raises the stable timestep (x1.44 /
         # x1.25 at 3 on the coarse bar / segment), but it moved the bend's brittle peak +4.1 % / -1.5 %
-        # (docs/dem.md, Loading rate): for elastic tests, off (1) by default
+        # (docs/model-dem.md, Loading rate): for elastic tests, off (1) by default
         self.inertia_scale = float(inertia_scale)
         self.mom_i = self.inertia_scale * 0.5 * self.m * self.r**2
         self.v = np.zeros((n, 2))
@@ -312,7 +312,7 @@ class Simulation:
         # no cyclic garbage collection between chunks: the loop makes next to no garbage, and a
         # full collection over the heap of numba, scipy and the model (every few hundred chunks)
         # ran on the main thread while the other one spun at the next step's region
-        # (0.7 % of the coarse two-thread step under perf, 2026-12-15)
+        # (a measurable share of the coarse two-thread step under perf, bench/dem_perf.py)
         gc_was = gc.isenabled()
         gc.disable()
         try:

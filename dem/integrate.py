@@ -11,7 +11,7 @@ Velocity-Verlet (one step of size dt)::
 and the same for rotations with the moment of inertia. Local non-viscous
 damping (PC2004 Eq. 2; Cundall 1987): F_d = -alpha |F| sign(v), component by
 component, alpha = 0 switches it off (then the scheme is symplectic and
-conserves energy to O(dt^2), tests/dem/test_energy.py).
+conserves energy to O(dt^2), tests/dem/test_integration.py::test_energy_conserved_without_damping).
 
 Rigid clumps (the fast diamond option): a grain's member discs move as one
 rigid body whose mass and polar moment are those of the hexagon; forces and

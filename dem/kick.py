@@ -55,8 +55,7 @@ def kick_drift_flat(v, x, f, inv_m, active, alpha, half_dt, dt, eb):
 @njit(cache=True)
 def zero_flat(a):
     """a[:] = 0 on a flat (contiguous 1D) array; vectorised, as :func:`kick_drift_flat` (the (n, 2)
-    loop over range(lo, hi) was scalar with its index wrapped round, 1 ns a particle on the coarse
-    segment under perf, 2026-12-15)."""
+    loop over range(lo, hi) stays scalar, its index wrapped round at every access)."""
     for q in range(a.shape[0]):
         a[q] = 0.0
 

@@ -18,6 +18,7 @@ import argparse
 import sys
 
 from cases.grit import packing_standard_error
+from cases.paramfile import read_params
 
 from . import params as P
 
@@ -127,13 +128,10 @@ def main(argv=None) -> int:
     ap.add_argument("file", nargs="?", default=None, help="DEM parameter file (default: the shipped one)")
     ap.add_argument("--grit", metavar="LEVEL", help="print the grit-shear runs of LEVEL instead")
     a = ap.parse_args(argv)
-    import json
-    from pathlib import Path
-    path = Path(a.file) if a.file else P.DEFAULT_PATH
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        print(f"file = {str(path)!r}: cannot read a JSON parameter file ({exc})", file=sys.stderr)
+        doc, _ = read_params(a.file, P.DEFAULT_PATH)
+    except ValueError as exc:
+        print(f"dem.levels: {exc}", file=sys.stderr)
         return 2
     print(grit_table(doc, a.grit) if a.grit else report(doc))
     return 0

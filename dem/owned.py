@@ -1,8 +1,8 @@
 """The step on T threads in one parallel region: each thread owns a range of particles.
 
-The step it replaced (before 2026-12-14 night) took four parallel regions a step: a bond pass
-writing one row per bond, a contact pass, a gather pass in which every particle read its rows
-back, and the kick, with the walls and clumps serial between them. Here each thread owns a
+A step made of separate passes takes four parallel regions: a bond pass writing one row per
+bond, a contact pass, a gather pass in which every particle reads its rows back, and the kick,
+with the walls and clumps serial between them. Here each thread owns a
 contiguous range of particles (:func:`thread_ranges`) and, in one parallel region per step
 (``owned_step_par``, :func:`_owned_step`):
 
@@ -27,10 +27,8 @@ Every particle's force is the sum of its bonds' rows in increasing bond order, t
 rows (summed apart, in increasing contact order) added, then its walls in wall order: the order of
 the one-thread step, so the state is bit-identical to it (and to dem.integrate.advance_reference)
 on any number of threads; only the damping work, a diagnostic, is summed in another order.
-Measured (bench/dem_ab.py, docs/dem-speed.md): 0.91 x the time of the four-region step on the
-coarse segment, 0.87 at default, 0.84 on the fine matrix bar (two threads); since 2026-12-15 (the
-force zeroing and the contacts' sums vectorised on flat views, the bond loops on flat views, the
-clumps' member sums once a step) 0.90 / 0.88 / 0.92 of that again.
+Its speed against the four-region step and against the previous kernels: bench/dem_ab.py
+(docs/speed.md).
 """
 
 from __future__ import annotations
@@ -81,7 +79,7 @@ def pair_lists(n: int, pi: np.ndarray, pj: np.ndarray, tp: np.ndarray):
                            np.full(int(cross.sum()), ADD_I | CROSSING | WRITE),
                            np.full(int(cross.sum()), ADD_J | CROSSING)]).astype(np.uint8)
     order = np.lexsort((idx, thr))
-    # unsigned pointers and indices: numba wraps a signed index round at every access (docs/dem-speed.md)
+    # unsigned pointers and indices: numba wraps a signed index round at every access (docs/speed.md)
     ptr = np.searchsorted(thr[order], np.arange(nthr + 1)).astype(np.uint64)
     ends = np.unique(np.concatenate([pi[cross], pj[cross]]))
     return ptr, idx[order].astype(np.uint32), flag[order], k[cross], ends

@@ -8,8 +8,8 @@ remove the overlaps by Gauss-Seidel sweeps that push every overlapping pair
 apart along its centre line (half the overlap each, applied at once) and push
 discs back inside the box, until the largest overlap is below
 ``overlap_tol * r_min``. No forces are involved, so the result is a pure
-function of the seed. Measured porosity and coordination numbers are in
-docs/dem.md and :func:`packing_stats`.
+function of the seed. Measured porosity and coordination numbers: :func:`packing_stats`
+(each record's ``extra["model"]``).
 
 Lengths in m inside (the module is SI like the solver); `*_mm` at the edges.
 """
@@ -27,11 +27,10 @@ from numba import njit
 # needed grow with the number of discs: the 30 x 6 mm bar converged at 0.82 in 5,703 sweeps at coarse
 # (4,604 discs) and 7,036 at default (18,415), but not in 8,000 at fine (73,660 discs; the largest overlap
 # still 0.040 r_min, falling ~25 % per 2,000 sweeps), which then stepped down to a looser 0.81 (porosity
-# 0.190 against 0.181, coordination 4.23 against 4.32): a softer bar, not a finer one (docs/dem.md,
+# 0.190 against 0.181, coordination 4.23 against 4.32): a softer bar, not a finer one (docs/model-dem.md,
 # Packing). Hence 40,000 at fine. At coarse the bar's seeds 1 and 2 need 22,518 and 11,581 sweeps (seed 0:
 # 5,703) and several grit boxes more than 8,000 too, so the multi-packing fit (dtrs calibrate dem --packings 3)
-# runs on 40,000 there as well, and so does default since its three-packing calibration (2026-12-14
-# 16:05; its one-packing level before had been made on 8,000).
+# runs on 40,000 there as well, and so does default.
 DEFAULT_MAX_SWEEPS = 8000
 RESOLUTIONS = {
     "coarse": dict(mean_radius_mm=0.10, radius_ratio=1.66, max_sweeps=40000),

@@ -62,8 +62,8 @@ DEFAULT_PATH = Path(__file__).with_name("params") / "default.json"
 TABLE_COLUMNS = BOND_FIELDS
 
 # Starting values from the paper's Table 4 (Chen et al. 2018), which is garbled in
-# the text: read as in /work/shared/DESIGN.md. Only the calibration's starting
-# point; never used as calibrated numbers.
+# the text; how it is read: docs/model-dem.md, Parameter file. Only the calibration's
+# starting point; never used as calibrated numbers.
 TABLE4_START = {
     "matrix": dict(density_kg_m3=8900.0, contact_modulus_pa=1.3e10, contact_kn_ks=1.0, friction=0.8,
                    pb_modulus_pa=1.3e9, pb_kn_ks=1.0, pb_radius_multiplier=1.0,

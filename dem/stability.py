@@ -7,7 +7,7 @@ Method, Sec. 9.3; Belytschko, Liu & Moran, Nonlinear Finite Elements, Sec. 6.3).
 PFC's per-particle estimate (:func:`dem.integrate.critical_timestep`,
 min sqrt(m / k_t), sqrt(I / k_r)) is a bound on it that ignores how the
 springs of neighbouring discs share the motion; on the coarse matrix bar
-the spectral limit is 1.66 x the per-particle one (docs/dem.md, Timestep).
+the spectral limit is 1.66 x the per-particle one (docs/model-dem.md, Timestep).
 
 The linearised stiffness, per bond between discs A and B (DOFs u_x, u_y,
 theta of each; n the unit normal A -> B, t = (-n_y, n_x); the same

@@ -12,7 +12,7 @@ is retried at 0.8 x bound / gap of its size (between 0.1x and 0.5x) and an
 accepted one sets the next step the same way (between 0.5x and 1.5x; no
 growth after more than 6 Newton iterations); ``"halving"`` is the earlier
 controller (halve on rejection, grow 1.5x below a quarter of the bound);
-measured differences in docs/fem.md. Near the peak the step is small. A step
+measured differences in docs/model-fem.md. Near the peak the step is small. A step
 that fails at the smallest size stops the run with
 :class:`fem.errors.FEMConvergenceError` -- unless the matrix crack was
 running unstably (snap-back of a brittle bar under pin-travel control: the

@@ -58,7 +58,8 @@ ASSUMED = {
                           "Co-bronze); not in the paper. With 10 kJ/m^2 the damage band 2 l would have to be "
                           "below 2 E Gc / ft^2 = 0.28 mm, too fine for the coarse mesh"),
     "nonlocal_length_mm": (0.25, "averaging length l of the matrix damage (band 2 l = 0.5 mm); elements <= l"),
-    "k_n_per_mm3": (1e7, "penalty: -0.14 % on the elastic bend stiffness of a 90-grain beam (DESIGN.md)"),
+    "k_n_per_mm3": (1e7, "penalty: -0.14 % on the elastic bend stiffness of a 90-grain beam against a perfect bond "
+                            "(1e5: -9.2 %, 1e6: -1.3 %)"),
     "g1c_n_per_mm": (0.1, "interface mode-I energy, 0.1 kJ/m^2; not in the paper"),
     "g2c_n_per_mm": (0.1, "interface mode-II energy, 0.1 kJ/m^2; not in the paper"),
     "bk_eta": (1.45, "Camanho & Davila 2002 default"),

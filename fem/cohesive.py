@@ -87,7 +87,7 @@ class CohesiveOperator:
         r = np.bincount(self.dofs.ravel(), weights=fvec.ravel(), minlength=self.ndofs)
         # tangent floor: a fully debonded point keeps TANGENT_FLOOR * K in the Newton matrix (never in
         # the residual), so a grain that has lost its whole interface does not make the system
-        # singular (CHOLMOD refused 37 such matrices in one conc-50 run; docs/fem.md)
+        # singular (CHOLMOD refused 37 such matrices in one conc-50 run; docs/model-fem.md)
         floor = TANGENT_FLOOR * self.law.k_n_per_mm3
         kn, ks = np.maximum(kn, floor), np.maximum(ks, floor)
         nx, ny, tx_, ty_ = self.n[..., 0], self.n[..., 1], self.t[..., 0], self.t[..., 1]

@@ -4,7 +4,7 @@ P1 triangles (skfem ``ElementVector(ElementTriP1())``), plane stress. The
 element matrices of the undamaged material are computed once by skfem
 (``BilinearForm.elemental``); a damage field d_e rescales them, and the
 global CSR matrix is rebuilt by one ``np.bincount`` into the fixed pattern
-(DESIGN.md: 0.22 s for 200k DOFs instead of 1.2-2.4 s for a fresh assembly).
+(0.22 s for 200k DOFs, measured against 1.2-2.4 s for a fresh skfem assembly).
 
 Units: mm, N, MPa.
 """

@@ -87,7 +87,7 @@ def build_grit_model(layout: Layout, params: dict, resolution="coarse"):
 
 
 #: first drop = the push force falls more than this fraction below its running maximum; the
-#: critical force is that maximum (docs/fem.md: the critical forces move < 0.5 % between 1 % and 5 %)
+#: critical force is that maximum (docs/model-fem.md: the critical forces move < 0.5 % between 1 % and 5 %)
 DROP_FRACTION = 0.02
 
 

@@ -8,7 +8,7 @@ cohesive + every candidate contact node's 2 x 2 block), so each assembly is
 one ``np.bincount`` into a fixed CSR array and a Cholesky factorisation can
 reuse its symbolic analysis (ordering, elimination tree) for the whole run.
 
-Backends (``solver=``), measured in ``bench/fem_bench.py`` (docs/fem.md, Speed):
+Backends (``solver=``), measured in ``bench/fem_bench.py`` (docs/speed.md):
 
 - ``cholmod``: CHOLMOD supernodal Cholesky (scikit-sparse); the symbolic
   analysis is done once per pattern, each factorisation is numeric only.
@@ -28,7 +28,7 @@ cores unless OPENBLAS_NUM_THREADS says otherwise). On the shared 2-core
 machine those threads spent more time spinning and in futex calls than the
 factorisation itself (3.8 M futex calls for 99 factorisations under strace;
 0.13 s per conc-50 coarse factorisation instead of 0.04-0.05 s with one
-thread): see docs/fem.md, Speed. :func:`solver_threads` caps both, for the
+thread): see docs/speed.md. :func:`solver_threads` caps both, for the
 calling thread and only while CHOLMOD runs (``CHOLMOD_THREADS``, default 1,
 or the environment variable ``DTRS_FEM_SOLVER_THREADS``). CHOLMOD's OpenMP
 regions only copy A into the factor, so their thread count does not change a
@@ -116,7 +116,7 @@ def solver_threads(n: int | None = None):
     """Run with at most ``n`` threads (default :data:`CHOLMOD_THREADS`) in CHOLMOD's own OpenMP
     regions and in every OpenBLAS loaded (CHOLMOD's, numpy's, scipy's); the settings are restored
     on exit. :meth:`fem.solve.Model.solve_step` runs inside it (capping numpy's and scipy's OpenBLAS
-    as well as CHOLMOD's took conc-50 coarse from 42 s to 20 s beside a DEM job; docs/fem.md).
+    as well as CHOLMOD's took conc-50 coarse from 42 s to 20 s beside a DEM job; docs/speed.md).
 
     CHOLMOD's regions carry an explicit ``num_threads`` clause, which overrides
     ``omp_set_num_threads`` but not dynamic adjustment, whose bound never exceeds nthreads-var: so

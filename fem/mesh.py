@@ -6,8 +6,8 @@ own attribute (grain index + 1; matrix 0). A first quality mesh (min angle
 30 deg) is refined once more (``r``) with a per-triangle area bound from a
 size field h(x, y): fine between the pins (where the bend crack runs),
 around every grain (interface and re-entrant corners) and under the pins
-(contact), coarse elsewhere. DESIGN.md measured Triangle at ~0.25 s for
-235k triangles against 2.7-4.5 s for gmsh at equal quality; we use Triangle.
+(contact), coarse elsewhere. Triangle, not gmsh: 5-20 times faster per mesh on the same input, and
+it keeps its 30 deg bound where gmsh leaves 1-3 % of its triangles below it (bench/mesh_bench.py).
 
 After meshing, every node on a diamond/matrix boundary is duplicated: the
 grain's triangles get the copy, so each interface facet becomes a pair of

@@ -176,7 +176,7 @@ def nonlocal_averaging_matrix(centres_mm: np.ndarray, area_mm2: np.ndarray, mask
         raise ValueError(
             f"nonlocal averaging: ~{estimate:.3g} element pairs within 3 l = {3 * length_mm:g} mm on this mesh "
             f"(limit {MAX_NONLOCAL_PAIRS:.3g}, about {12 * MAX_NONLOCAL_PAIRS / 1e9:.0f} GB); the 'fine' level is "
-            "too fine for the explicit averaging matrix -- use 'coarse' or 'default' (see docs/fem.md)")
+            "too fine for the explicit averaging matrix -- use 'coarse' or 'default' (see docs/model-fem.md)")
     n = centres_mm.shape[0]
     if idx.size == 0:
         return sp.csr_matrix((n, n))
@@ -265,7 +265,7 @@ class GridAveraging:
     two bilinear spreads: variance l^2 + h_g^2 / 3 per axis (h_g = l / 5: l_eff = 1.007 l), a square
     instead of a circular truncation at 3 l. Memory and time O(n + grid) whatever the mesh: used
     where the explicit matrix would hold more than :data:`MAX_NONLOCAL_PAIRS` pairs (the fine level;
-    docs/fem.md gives the measured difference from the explicit matrix).
+    docs/model-fem.md gives the measured difference from the explicit matrix).
     """
 
     def __init__(self, centres_mm, area_mm2, mask, length_mm, spacing_mm=None):

@@ -14,8 +14,7 @@ with a period of about 70 us (measured on the coarse bar, 17-18 records of
 200 steps) and +-20 % of the force at the start with the earlier 0.1 ms
 ramp. Hence a ramp of several periods (0.5 ms) and the ``confirm_s`` hold:
 with a single record below 70 % of the peak the 50 % segment of Table 5
-stopped on a ringing dip at 454 MPa, 0.6 mm before its real failure
-(docs/dem.md).
+stopped on a ringing dip at 454 MPa, 0.6 mm before its real failure.
 
 TRS = 3 F L / (2 b h^2) with F / b the peak line force (Specimen.trs_from_line_force_mpa).
 
@@ -41,8 +40,7 @@ contact model, k = E A / L with A = 2 r t and L = r, the disc's own half
 length in series with a rigid pin (the disc-disc contact has L = r_A + r_B,
 k = E_c 2 r_min t / (r_A + r_B); PC2004 Sec. 2.2.1, Itasca's deformability
 method). The pin compliance is not in this spring: raising k_w ten-fold
-changed the matrix bar's pin-travel stiffness by +0.6 % (7235 -> 7282 N/mm,
-docs/dem.md). What the pin travel adds over the midspan gauge is the
+changed the matrix bar's pin-travel stiffness by +0.6 % (7235 -> 7282 N/mm). What the pin travel adds over the midspan gauge is the
 through-thickness squash and the discrete contact of a few surface discs
 under the loading pin, which a rigid cylinder on a continuum has too.
 """
@@ -59,7 +57,7 @@ from .common import MM, broken_bond_table, crack_path_mm, debonded_grains, initi
 
 @dataclass
 class BendProtocol:
-    velocity_m_s: float = 0.25  # halving it moves the peak 1.6 %; at 0.5 m/s 4.9 % (docs/dem.md, Loading rate)
+    velocity_m_s: float = 0.25  # halving it moves the peak 1.6 %; at 0.5 m/s 4.9 % (docs/model-dem.md, Loading rate)
     ramp_s: float = 5e-4
     drop_fraction: float = 0.7
     confirm_s: float = 1e-4    # the force must stay below drop_fraction x peak this long (> one ringing period)
@@ -69,10 +67,10 @@ class BendProtocol:
     slow_factor: float = 1.0   # pin speed after the first matrix bond breaks, fraction of velocity_m_s
     slow_ramp_s: float = 2e-5  # linear change of speed to slow_factor x velocity over this time
     # alpha of the local damping during the test; lower alpha passed the rate check at 0.5 m/s but made
-    # the peak depend on the ramp by 3-4 % (docs/dem.md, Loading rate), so 0.7 stays
+    # the peak depend on the ramp by 3-4 % (docs/model-dem.md, Loading rate), so 0.7 stays
     local_damping: float = 0.7
     # rotational density scaling of the discs (dem.engine.Simulation): x1.44 / x1.25 timestep on the coarse
-    # bar / segment at 3, stiffness within 0.4 %, but the bar's peak +4.1 % (docs/dem.md, Loading rate): off
+    # bar / segment at 3, stiffness within 0.4 %, but the bar's peak +4.1 % (docs/model-dem.md, Loading rate): off
     inertia_scale: float = 1.0
 
     def __post_init__(self):

@@ -18,7 +18,7 @@ Why a flat face and not a small cylinder: the earlier tool, a disc of radius
 there; a frictionless contact inclined by phi pushes the grain down (or
 lifts it) with F_x tan(phi), which set the critical force more than the
 bonds did (the same grain at H = 230 um: 36 to 142 N between packings,
-contact points 19 to 46 um below the tool axis; docs/dem.md). The flat face
+contact points 19 to 46 um below the tool axis). The flat face
 pushes horizontally whatever disc it meets, like the lab's blade.
 
 Critical force: the force at the first drop (interfacial debonding), not the
@@ -37,7 +37,7 @@ up to it (``critical_by`` says which fired):
   force keeps rising on the contacts, and the first drop came only when the
   tool had ploughed the grain out: 604 N at 50 deg with the earlier exposure
   definition (all 11 boundary bonds broken before it, 0.28 mm of tool
-  travel), against 71 N at 0 deg (docs/dem.md).
+  travel), against 71 N at 0 deg.
 
 3D force = line force (N/mm) x ``specimen.thickness_mm`` (the grain width,
 cases.generators.grit).

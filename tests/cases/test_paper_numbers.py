@@ -1,7 +1,7 @@
 """Derived numbers of the catalogue against the paper's (Chen et al. 2018,
 Materials 11(6):1048). The paper's figures are shipped in
 cases/data/paper_pfc2d.csv; tolerances state how far the paper is from its
-own definitions (see docs/cases.md), never how far we tuned.
+own definitions (see docs/user-guide.md), never how far we tuned.
 """
 
 import math

@@ -72,7 +72,7 @@ def test_without_fit_ucs_the_ratio_stays_and_ucs_is_reported(monkeypatch):
 
 def test_packings_fit_the_mean_over_packings_not_one_packing(monkeypatch):
     """A planted packing effect: bending E and TRS of seed k scaled by g_k = 0.86 / 1.00 / 1.14 (mean 1),
-    the kind of draw measured at coarse (docs/dem.md, Refinement). Fitted on seed 0 alone the moduli and
+    the kind of draw measured at coarse (docs/validation.md, Packing statistics). Fitted on seed 0 alone the moduli and
     strength come out 1 / 0.86 too high; fitted on the mean of three packings they do not."""
     _synthetic(monkeypatch, ratio_floor=1.0)
     g = {0: 0.86, 1: 1.0, 2: 1.14}

@@ -3,7 +3,7 @@
 Nothing is rerun: the numbers are what `dtrs calibrate dem` measured at each level and wrote into
 dem/params/default.json (provenance.history.<level>.result). The targets are the lab's (Chen et al.
 2018, Tables 1-3, dem.calibrate.TARGETS / DIAMOND_TARGETS) and the tolerances the calibration's own
-(dem.calibrate: E_TOL on the bending modulus, 2 % on the strengths). docs/dem.md, Results per level
+(dem.calibrate: E_TOL on the bending modulus, 2 % on the strengths). docs/validation.md
 and Verification / Refinement, has the tables these tests guard.
 """
 import pytest
@@ -14,7 +14,7 @@ from dem import params as P
 LEVELS = ("coarse", "default", "fine")
 #: a refinement step "converges" when it changes the reading by less than this and by less than half
 #: the step before it. 10 %: about the packing-to-packing scatter of the segment's TRS at default
-#: (8 %, three packings, docs/dem.md) and three times its stiffness scatter (3.5 %)
+#: (8 %, three packings, docs/validation.md) and three times its stiffness scatter (3.5 %)
 STEP_TOL = 0.10
 
 
@@ -60,7 +60,7 @@ def test_stiffness_converges_under_refinement():
 
 @pytest.mark.xfail(strict=True, reason="brittle bonds make the bar and the segment weakest links: the segment's "
                    "TRS reads 532 / 699 / 619 MPa at coarse / default / fine (seed 0; lab 786), -11.6 % in the "
-                   "last step (docs/dem.md, Refinement). Strict: should it converge, this test says so")
+                   "last step (docs/validation.md). Strict: should it converge, this test says so")
 def test_segment_trs_converges_under_refinement():
     hist = _history()
     trs = [hist[lvl]["result"]["segment"]["trs_mpa"] for lvl in LEVELS]

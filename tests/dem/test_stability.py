@@ -75,7 +75,7 @@ def test_spectral_rule_is_above_pfc_and_checked(start_params):
 
 def test_inertia_scale_raises_the_timestep_and_is_checked(start_params):
     """Rotational density scaling: the discs' polar moments x f. The stiffest modes of a bonded packing
-    are the discs' rotations (docs/dem.md, Timestep), so the spectral limit grows with f, by less than
+    are the discs' rotations (docs/model-dem.md, Timestep), so the spectral limit grows with f, by less than
     sqrt(f) (the translations take over); the mass is untouched. f < 1 is refused."""
     lvl = start_params["levels"]["coarse"]
     model = build_model(None, "coarse", seed=1, box_mm=(2.0, 2.0))

@@ -25,7 +25,7 @@ def test_bend_peak_moves_less_than_2_percent_when_velocity_halves():
     to 2.09 % (9435 / 9241 N), seed 1's from 1.0 % (16444 / 16280 N) to 0.18 % (16333 / 16303 N), seed 2's
     from 1.0 % to 0.97 % (12957 / 12833 N); the mean of the three, 0.91 % (2026-12-14 12:30). Earlier readings: one-packing coarse file of 03:44, 12689 / 12500 N, 1.5 %; PFC rule and the
     02:06 file, 1.3 %; at the earlier 0.5 m/s a 0.1 nm perturbation of the discs moved the peak 3 % and
-    0.5 against 0.25 m/s was 4.9-7.0 % (docs/dem.md, Loading rate). Two processes: the six bends take
+    0.5 against 0.25 m/s was 4.9-7.0 % (docs/model-dem.md, Loading rate). Two processes: the six bends take
     about 5 min on 2 cores."""
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
@@ -84,7 +84,7 @@ def test_compression_ucs_moves_less_than_2_percent_when_platen_speed_halves():
     """Matrix block, shipped coarse parameters, the code's platen speed (0.5 m/s) and half of it.
 
     Measured 2026-12-14 (coarse level of 09:15): UCS 2447.3 / 2440.0 MPa (0.3 %), E 24.786 / 24.784 GPa
-    (coarse level of 03:44: 3103.2 / 3087.5 MPa, 0.5 %); at default 1878.2 / 1879.5 MPa (docs/dem.md,
+    (coarse level of 03:44: 3103.2 / 3087.5 MPa, 0.5 %); at default 1878.2 / 1879.5 MPa (docs/model-dem.md,
     Loading rate). The bound is the issue's 2 %."""
     from dem.virtual.compression import CompressionProtocol
     v = CompressionProtocol().velocity_m_s

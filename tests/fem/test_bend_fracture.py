@@ -4,7 +4,7 @@ Mesh objectivity (issue 4): the matrix-only bar meshed with h = 0.12, 0.09,
 0.06 mm in the band between the pins; the peak line force must agree within
 2 % (measured: 1263.1 and 1262.4 N/mm at h = 0.12 and 0.06 with the trial
 parameters, 0.06 %). The local crack band failed this test (peak +5 % per
-halving of h), which is why the matrix damage is nonlocal (docs/fem.md).
+halving of h), which is why the matrix damage is nonlocal (docs/model-fem.md).
 """
 
 import numpy as np

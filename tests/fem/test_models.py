@@ -45,6 +45,6 @@ def test_rankine_is_the_major_principal_stress():
 def test_at1_length_scale_with_table1_numbers():
     """Issue 4: l = 3 Gc E / (8 sigma_c^2) with E = 13.8 GPa, sigma_c = 1120 MPa is tiny unless Gc is
     metal-like: 1 kJ/m^2 gives 4.1 um, 10 kJ/m^2 41 um (elements of ~l/5 would be needed in the
-    whole crack region), which is why fem uses a crack band (docs/fem.md)."""
+    whole crack region), which is why fem uses a crack band (docs/model-fem.md)."""
     assert at1_length_scale_mm(1.0, 13800.0, 1120.0) == pytest.approx(4.126e-3, rel=1e-3)
     assert at1_length_scale_mm(10.0, 13800.0, 1120.0) == pytest.approx(4.126e-2, rel=1e-3)
