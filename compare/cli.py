@@ -8,7 +8,11 @@
     dtrs calibrate SOLVER --out F   run a solver's calibration, write its parameter file
     dtrs compare [CASE]             DEM and FEM on one case and the matrix, beside the paper
                                     (and on the grit-shear tests of Table 3, over orientation)
+    dtrs compare SERIES|paper ...   the paper's series in both solvers: D_TRS trends, a verdict
+                                    per claim, report.md / report.html / agreement.json
+    dtrs store ls|gc                the result store of both solvers: list, delete stale runs
     dtrs grit                       DEM and FEM grit shear at H = 230/280 um over orientation
+    dtrs diagnose MEASURED.csv      what the model gets wrong, its cause, the gain (compare/diagnose)
 
 Every subcommand takes --help; --json prints machine-readable output.
 A bad case name, spec or file exits with status 2 and a message that names
@@ -152,6 +156,7 @@ def cmd_run(args) -> int:
 def cmd_sweep(args) -> int:
     from .sweep import sweep
 
+    _out_folder(args)
     items = sweep(args.cases, args.solver, args.out, test=args.test, resolution=args.resolution,
                   seeds=tuple(args.seed), workers=args.workers, scheduler=args.scheduler, force=args.force,
                   progress=not args.quiet)
@@ -168,12 +173,65 @@ def cmd_sweep(args) -> int:
     return 1 if any(it.status == "failed" for it in items) else 0
 
 
+def _is_series_request(args) -> bool:
+    """A series compare: a series name or 'paper', several names, --layout-seeds, or a drawn layout kind
+    without a seed; else today's one-case cross-check."""
+    from cases import parse_spec
+
+    from .series import PAPER_SERIES, RANDOM_KINDS
+
+    if len(args.case) != 1 or args.layout_seeds is not None:
+        return True
+    name = args.case[0]
+    if name == "paper" or name in PAPER_SERIES:
+        return True
+    if ":" in name:
+        spec = parse_spec(name)
+        return spec.kind in RANDOM_KINDS and "seed" not in spec.params
+    return False
+
+
+def cmd_compare_series(args, solvers, packings) -> int:
+    from .report import summary_table, write_report, write_results_md
+    from .series import expand, run_series
+    from .store import store_root
+
+    layout_seeds = 3 if args.layout_seeds is None else args.layout_seeds
+    expand(args.case, layout_seeds=layout_seeds, packings=packings)   # bad names fail here, before any run
+    res = run_series(args.case, solvers=solvers, resolution=args.resolution, out=args.out,
+                     layout_seeds=layout_seeds, packings=packings, workers=args.workers, scheduler=args.scheduler,
+                     force=args.force, progress=not args.quiet)
+    paths = write_report(res, args.out)
+    agr = json.loads(paths["agreement"].read_text())
+    if args.results_md:
+        write_results_md(agr, {k: v for k, v in paths.items() if k not in ("agreement", "md", "html")},
+                         args.results_md, args.out)
+    if args.json:
+        print(json.dumps(agr, indent=1))
+    else:
+        print(summary_table(agr))
+        print(f"\nreport: {paths['md']}, {paths['html']}, {paths['agreement']}"
+              + (f"; {args.results_md}" if args.results_md else "") + f"; runs in the store {store_root(args.out)}")
+    return 1 if agr["failures"] else 0
+
+
 def cmd_compare(args) -> int:
     from .crosscheck import crosscheck, format_crosscheck
 
+    _out_folder(args)
     solvers = tuple(args.solver or ("dem", "fem"))
+    options = _solver_options("compare", args, solvers)
+    packings = len(options.get("seeds", (0,)))
+    if not args.case:
+        args.case = ["verify-30-40-c50"]
+    if _is_series_request(args):
+        return cmd_compare_series(args, solvers, packings)
+    if args.results_md or args.scheduler or args.force:
+        raise ValueError("--results-md / --scheduler / --force: series options (a series name, 'paper', several "
+                         "cases or --layout-seeds); the one-case cross-check does not take them")
+    args.case = args.case[0]
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
-                   workers=args.workers, progress=not args.quiet, **_solver_options("compare", args, solvers))
+                   workers=args.workers, progress=not args.quiet, **options)
     g = None
     if args.grit:
         from .grit import grit_check
@@ -198,6 +256,7 @@ def cmd_compare(args) -> int:
 def cmd_grit(args) -> int:
     from .grit import format_grit, grit_check
 
+    _out_folder(args)
     g = grit_check(solvers=tuple(args.solver or ("dem", "fem")), resolution=args.resolution, out_root=args.out,
                    workers=args.workers, progress=not args.quiet)
     if args.json:
@@ -206,6 +265,32 @@ def cmd_grit(args) -> int:
         print(format_grit(g))
         print(f"\nreport: {args.out}/gritcheck.json and gritcheck.png")
     return 1 if g.failures else 0
+
+
+def cmd_store(args) -> int:
+    from dataclasses import asdict
+
+    from .store import Store
+
+    store = Store.at(args.out)
+    if args.store_command == "ls":
+        rows = store.entries()
+    else:
+        rows = store.gc(dry_run=args.dry_run, unfinished=args.unfinished)
+    if args.json:
+        print(json.dumps([asdict(e) for e in rows], indent=1))
+        return 0
+    print(f"store {store.root}")
+    print(f"{'solver':6s} {'res':7s} {'seed':>4s} {'state':9s} {'TRS MPa':>8s} {'wall s':>7s} {'MB':>6s}  case")
+    for e in rows:
+        state = ("stale" if e.current is False else "finished" if e.finished else "unfinished")
+        print(f"{e.solver:6s} {e.resolution:7s} {_fmt(e.seed, 'd'):>4s} {state:9s} {_fmt(e.trs_mpa):>8s} "
+              f"{_fmt(e.wall_s):>7s} {e.bytes / 1e6:6.1f}  {e.case}")
+    if args.store_command == "gc":
+        print(f"{len(rows)} entries {'would be ' if args.dry_run else ''}deleted")
+    else:
+        print(f"{len(rows)} entries, {sum(e.bytes for e in rows) / 1e6:.1f} MB")
+    return 0
 
 
 def cmd_calibrate(args) -> int:
@@ -222,6 +307,31 @@ def cmd_calibrate(args) -> int:
 
 
 # ------------------------------------------------------------------ parser
+#: the most local worker processes a command may start: more than the cores only queue behind each other
+MAX_WORKERS_PER_CORE = 4
+
+
+def _workers(text: str) -> int:
+    """``--workers N``: an integer 1 .. 4 x the cores (0 and negative numbers are refused, not read as 1)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; allowed 1 .. "
+                                         f"{MAX_WORKERS_PER_CORE * (os.cpu_count() or 1)}") from None
+    top = MAX_WORKERS_PER_CORE * (os.cpu_count() or 1)
+    if not 1 <= n <= top:
+        raise argparse.ArgumentTypeError(f"{n}: allowed 1 .. {top} ({MAX_WORKERS_PER_CORE} x the "
+                                         f"{os.cpu_count() or 1} cores of this machine)")
+    return n
+
+
+def _out_folder(args) -> None:
+    """Refuse an --out that is (or lies under) a file, before any work."""
+    from cases.outdir import check_out_dir
+
+    check_out_dir(args.out)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dtrs",
@@ -284,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_sweep.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_sweep.add_argument("--seed", type=int, action="append", default=None, help="repeatable; default 0")
     p_sweep.add_argument("--out", metavar="DIR", required=True)
-    p_sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
+    p_sweep.add_argument("--workers", type=_workers, default=None, help="local worker processes (default 1)")
     p_sweep.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler to use instead of a local cluster")
     p_sweep.add_argument("--force", action="store_true")
     p_sweep.add_argument("--quiet", action="store_true")
@@ -297,12 +407,23 @@ def build_parser() -> argparse.ArgumentParser:
                                        "with the distance between their crack paths and the grains both debonded. "
                                        "Writes crosscheck.json, crosscheck.png and every run's result.json/VTK "
                                        "under --out; a rerun reuses finished runs.")
-    p_cmp.add_argument("case", nargs="?", default="verify-30-40-c50", metavar="CASE|SPEC",
-                       help="default: verify-30-40-c50 (the paper's Table 5 segment)")
+    p_cmp.add_argument("case", nargs="*", metavar="SERIES|CASE|SPEC",
+                       help="default: verify-30-40-c50 (the paper's Table 5 segment). A series (concentration, size, "
+                            "mix, distribution, rows, random), 'paper' (all six and the Table 5 segment), several "
+                            "names, or --layout-seeds run the series compare: every case with both solvers (random "
+                            "layouts as an ensemble of layout seeds), agreement.json, report.md, report.html and a "
+                            "verdict per claim of the paper under --out; runs in the result store (dtrs store)")
     p_cmp.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_cmp.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_cmp.add_argument("--out", metavar="DIR", default="out/compare", help="default: out/compare")
-    p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p_cmp.add_argument("--workers", type=_workers, default=2, help="local worker processes (default 2)")
+    p_cmp.add_argument("--layout-seeds", type=int, default=None, metavar="M",
+                       help="series: layouts per random case (its own seed and the next M - 1; default 3); the "
+                            "random series runs max(6, M)")
+    p_cmp.add_argument("--scheduler", metavar="ADDRESS", help="series: the dask scheduler to run on instead of a "
+                                                             "local cluster of --workers processes")
+    p_cmp.add_argument("--force", action="store_true", help="series: recompute runs the store already holds")
+    p_cmp.add_argument("--results-md", metavar="FILE", help="series: also write FILE (docs/results.md) from the report")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
     p_cmp.add_argument("--quiet", action="store_true")
@@ -318,10 +439,28 @@ def build_parser() -> argparse.ArgumentParser:
     p_grit.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_grit.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_grit.add_argument("--out", metavar="DIR", default="out/grit", help="default: out/grit")
-    p_grit.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p_grit.add_argument("--workers", type=_workers, default=2, help="local worker processes (default 2)")
     p_grit.add_argument("--quiet", action="store_true")
     p_grit.add_argument("--json", action="store_true")
     p_grit.set_defaults(func=cmd_grit)
+
+    p_store = sub.add_parser("store", help="the result store: list or clean up finished runs",
+                             description="The one result store of both solvers (compare/store.py): $DTRS_STORE when "
+                                         "set, else OUT/store under --out. 'ls' lists its runs (stale: made by other "
+                                         "code than the current), 'gc' deletes the stale ones (and with "
+                                         "--unfinished, folders of runs that never finished).")
+    store_sub = p_store.add_subparsers(dest="store_command", metavar="ls|gc", required=True)
+    for nm, hp in (("ls", "list the stored runs"), ("gc", "delete stale runs")):
+        ps = store_sub.add_parser(nm, help=hp)
+        ps.add_argument("--out", metavar="DIR", default="out/compare",
+                        help="the output tree whose store to use (default out/compare); ignored when DTRS_STORE is set")
+        ps.add_argument("--json", action="store_true")
+        if nm == "gc":
+            ps.add_argument("--dry-run", action="store_true", help="list what would be deleted")
+            ps.add_argument("--unfinished", action="store_true",
+                            help="also delete folders without a finished record (a killed run's checkpoint, or a "
+                                 "run in progress)")
+        ps.set_defaults(func=cmd_store)
 
     p_cal = sub.add_parser("calibrate", help="run a solver's calibration and write its parameter file",
                            description="Calibrate a solver against the paper's lab data (Tables 1-3) and write "
@@ -334,6 +473,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_cal.add_argument("--json", action="store_true")
     _add_solver_options("calibrate", p_cal)
     p_cal.set_defaults(func=cmd_calibrate)
+
+    from compare.diagnose.command import add_parser as add_diagnose_parser
+
+    add_diagnose_parser(sub)
     return parser
 
 
@@ -345,7 +488,9 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "resolution", None) is None and args.command == "calibrate":
         args.resolution = ["coarse"]
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()              # a closed pipe shows here, inside the handlers below
+        return code
     except (CasesError, ValueError) as exc:  # bad input, caught before expensive work
         if os.environ.get("DTRS_DEBUG"):
             raise
@@ -359,9 +504,33 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         if os.environ.get("DTRS_DEBUG"):
             raise
-        print("dtrs: interrupted. Finished results are kept; a DEM run in progress saved a checkpoint at most "
-              "5 minutes old (DTRS_CHECKPOINT_S): rerun the same command to go on from there.", file=sys.stderr)
+        print(_interrupt_message(args), file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (``dtrs cases show ... | head``): no traceback, and none at exit either
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141                      # 128 + SIGPIPE, what a shell reports for a writer killed by it
+
+
+def _interrupt_message(args) -> str:
+    """What an interrupt leaves, for the command that was running: only a DEM run keeps a checkpoint."""
+    solvers = getattr(args, "solver", None)
+    solvers = [solvers] if isinstance(solvers, str) else list(solvers or ())
+    if args.command in ("compare", "grit") and not solvers:
+        solvers = ["dem", "fem"]
+    if args.command == "calibrate":
+        solvers = [args.solver]
+    text = "dtrs: interrupted. Finished results are kept (each run's folder holds its complete old or new set); "
+    if "dem" in solvers:
+        text += ("a DEM run in progress saved a checkpoint at most 5 minutes old (DTRS_CHECKPOINT_S)"
+                 + ("; an FEM run in progress is lost (the FEM keeps no checkpoint)" if "fem" in solvers else "")
+                 + ": rerun the same command to go on from there.")
+    elif "fem" in solvers:
+        text += "an FEM run in progress is lost (the FEM keeps no checkpoint): rerun the same command to compute it."
+    else:
+        text += "rerun the same command to go on."
+    return text
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -33,6 +33,12 @@ class SolverApi(Protocol):
     def params_hash(self, params, resolution: str) -> str:
         """The hash a record made with these parameters carries (for resuming finished runs)."""
 
+    def code_hash(self, test: str) -> str:
+        """Hash of the solver's sources that decide a ``test`` run's numbers (compare.store keys on it)."""
+
+    def shipped_params(self) -> dict:
+        """The solver's shipped (calibrated) parameter document."""
+
     def default_seeds(self, check: str, resolution: str) -> tuple[int, ...]:
         """The seeds the check ``"compare"`` (the bend cross-check) or ``"grit"`` runs at ``resolution``."""
 

@@ -15,10 +15,11 @@ import os
 
 from . import params as P
 from .packing import check_resolution
-from .record import GRAIN_MODELS, TESTS, run, run_cache_key
+from .record import GRAIN_MODELS, TESTS, _check_inputs, _code_hash, run, run_cache_key
 
 __all__ = ["COMPARE_PACKINGS", "GRAIN_MODELS", "SEEDED", "TESTS", "add_cli_options", "calibrate", "cli_options",
-           "default_seeds", "params_hash", "run", "run_cache_key", "set_threads"]
+           "code_hash", "default_seeds", "params_hash", "run", "run_cache_key", "run_key", "set_threads",
+           "shipped_params"]
 
 #: a run's numbers depend on its seed: the seed draws the packing
 SEEDED = True
@@ -31,7 +32,7 @@ COMPARE_PACKINGS = {"coarse": 3, "default": 3}
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None,
-              fit_ucs=False, packings=None, workers=None, scheduler=None) -> dict:
+              fit_ucs=False, packings=None, workers=None, scheduler=None, softening=True) -> dict:
     """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``.
 
     Levels of an existing file at out_path that are not recalibrated are kept; ``start_from`` names one
@@ -40,13 +41,14 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=No
     ``fit_ucs`` fits the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off by default: at coarse
     it costs the Table 5 segment a quarter of its strength, docs/validation-dem.md); ``packings`` fits the matrix
     bar's E and TRS on their mean over that many packings (None: the level's default,
-    :data:`dem.calibrate.DEFAULT_PACKINGS`, what the shipped file used: 3 at coarse, 1 at default);
+    :data:`dem.calibrate.DEFAULT_PACKINGS`);
     ``workers`` / ``scheduler``: the independent runs on a dask LocalCluster of that many processes or on
-    the cluster at that address (the same numbers as one process)."""
+    the cluster at that address (the same numbers as one process); ``softening``: the matrix bonds soften
+    with the lab-derived fracture energy (docs/dem-softening.md; False: brittle)."""
     from .calibrate import calibrate as _calibrate
     return _calibrate(out_path, resolutions=resolutions, progress=progress, start_from=start_from,
                       cache_dir="default" if cache else None, only=only, fit_ucs=fit_ucs, packings=packings,
-                      workers=workers, scheduler=scheduler)
+                      workers=workers, scheduler=scheduler, softening=softening)
 
 
 def params_hash(params=None, resolution="coarse") -> str:
@@ -54,6 +56,12 @@ def params_hash(params=None, resolution="coarse") -> str:
     check_resolution(resolution)
     doc, _ = P.load(params, level=resolution)
     return P.params_hash(doc["levels"][resolution])
+
+
+def shipped_params() -> dict:
+    """The shipped parameter file (dem/params/default.json) as it is written, all its levels."""
+    from cases.paramfile import read_params
+    return read_params(None, P.DEFAULT_PATH)[0]
 
 
 def default_seeds(check: str, resolution: str) -> tuple[int, ...]:
@@ -148,3 +156,15 @@ def cli_options(command: str, args) -> dict:
                 "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs,
                 "packings": args.packings, "workers": args.workers, "scheduler": args.scheduler}
     return {}
+
+def code_hash(test: str = "bend") -> str:
+    """Hash of the DEM sources that decide a ``test`` run's numbers (the ``code`` field of
+    :func:`run_cache_key`); compare.store keys its DEM entries on it."""
+    return _code_hash(test)
+
+
+def run_key(layout, test="bend", resolution="coarse", seed=0, params=None) -> str:
+    """:func:`run_cache_key` of a :func:`run` with the default grain model and protocol (the key
+    compare.store files the run under, so the store and the calibration's run cache share one rule)."""
+    layout, level, _ = _check_inputs(layout, test, resolution, seed, params, "clump")
+    return run_cache_key(layout, test, resolution, seed, level, "clump", None)
