@@ -297,7 +297,8 @@ def cmd_calibrate(args) -> int:
     from .solvers import solver_api
 
     extra = _solver_options("calibrate", args, [args.solver])
-    report = solver_api(args.solver).calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
+    report = solver_api(args.solver).calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet,
+                                               **extra)
     if args.json:
         print(json.dumps(report, indent=1, default=str))
     else:

@@ -128,8 +128,8 @@ def add_cli_options(command: str, parser) -> list:
             add("--no-cache", action="store_true",
                 help="do not keep finished runs (by default a rerun resumes from them)"),
             add("--packings", type=int, default=None, metavar="N",
-                help=f"fit the matrix bar's E and TRS on the mean over N packings (default: as the shipped "
-                     f"file, {shown})"),
+                help=f"fit the matrix bar's E and TRS on the mean over N packings (default "
+                     f"dem.calibrate.DEFAULT_PACKINGS: {shown})"),
             add("--workers", type=int, default=None, metavar="N",
                 help="run the independent runs (packings, grit packings) side by side on a dask LocalCluster "
                      "of N single-thread processes (default: one process)"),

@@ -79,8 +79,8 @@ VERIFY = {"segment_case": "verify-30-40-c50", "segment_trs_mpa": 786.0, "segment
 #: packings (seeds) the grit-shear mean runs over, each at the six orientations, by level. The packing is
 #: the independent draw: at coarse the packings' means scatter with a std of 14 N (12 packings),
 #: so three give a standard error of 8 N (11 % of the 70.5 N target) and twelve 4 N (docs/validation.md,
-#: Packing statistics); a default grit run costs about 4 x a coarse one (twelve packings on two workers: 72 runs an iterate
-#: in about 4 minutes), a fine one 16 x
+#: Packing statistics); a default grit run costs about 4 x a coarse one (twelve packings on two workers: 72
+#: runs an iterate in about 4 minutes), a fine one 16 x
 GRIT_PACKINGS = {"coarse": 12, "default": 12, "fine": 3}
 
 

@@ -15,8 +15,8 @@ from pathlib import Path
 from . import params as params_mod
 from .record import TESTS, run
 
-__all__ = ["SEEDED", "TESTS", "add_cli_options", "calibrate", "cli_options", "code_hash", "default_seeds", "params_hash",
-           "run", "shipped_params"]
+__all__ = ["SEEDED", "TESTS", "add_cli_options", "calibrate", "cli_options", "code_hash", "default_seeds",
+           "params_hash", "run", "shipped_params"]
 
 #: the mesh and the solve are fixed by the layout and the resolution: a run does not depend on its seed
 #: (the seed is recorded only)
