@@ -202,6 +202,7 @@ def _rsa(
             raise PackingError(f"{who}: a {size:g} um grain with surface_gap_mm={surface_gap_mm} does not fit "
                                f"in {L} x {H} mm")
         ok_grain = None
+        tree = None                   # of the placed centres, built at the first batch that needs it
         for _ in range(max(1, max_attempts // batch)):
             xs = rng.uniform(lo, L - lo, batch)
             ys = rng.uniform(lo, H - lo, batch)
@@ -209,10 +210,18 @@ def _rsa(
             cand_v = hexagon_vertices(xs, ys, np.full(batch, d), ang)
             valid = surface_gaps(cand_v, L, H) >= surface_gap_mm
             if placed_r.size and valid.any():
-                dist = np.linalg.norm(np.stack((xs, ys), 1)[:, None, :] - placed_xy[None, :, :], axis=2)
-                ci, pj = np.nonzero(dist < R + placed_r[None, :] + grain_gap_mm)
-                keep = valid[ci]
-                ci, pj = ci[keep], pj[keep]
+                # candidates near a placed grain, through a k-d tree of the placed centres (a dense candidate x
+                # placed distance matrix made 1000 grains take seconds)
+                if tree is None:
+                    tree = cKDTree(placed_xy)
+                cand = np.flatnonzero(valid)
+                near = tree.query_ball_point(np.column_stack((xs[cand], ys[cand])), R + placed_r.max() + grain_gap_mm)
+                ci = np.repeat(cand, [len(n) for n in near])
+                pj = np.fromiter((j for n in near for j in n), dtype=np.int64, count=len(ci))
+                if ci.size:
+                    dist = np.hypot(xs[ci] - placed_xy[pj, 0], ys[ci] - placed_xy[pj, 1])
+                    close = dist < R + placed_r[pj] + grain_gap_mm
+                    ci, pj = ci[close], pj[close]
                 if ci.size:
                     gaps = polygon_gaps(cand_v[ci], placed_v[pj])
                     bad = ci[gaps < grain_gap_mm]
