@@ -3,209 +3,34 @@
     from dem.api import run
     rec = run(get_layout("conc-50"), test="bend", resolution="coarse", seed=0, out_dir="out/")
 
-Input is checked before any expensive work: an unknown test or resolution,
-or a parameter file missing a field, raises ``ValueError`` naming the field,
-its value and what is allowed. An unstable run raises
-:class:`dem.errors.DemInstabilityError`; it never returns a number.
+The front door of the DEM: ``run`` (from :mod:`dem.record`, which checks the input before any
+expensive work and builds the record), ``calibrate`` (:mod:`dem.calibrate`), ``params_hash``, and what
+the command line asks of a solver (:class:`compare.solvers.SolverApi`): the seeds a check runs, the
+DEM's own options and its thread count. Nothing in ``dem`` imports this module.
 """
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import inspect
-import json
-import time
-from pathlib import Path
-
-from cases import Layout, ResultRecord, get_layout
+import os
 
 from . import params as P
-from .packing import RESOLUTIONS as PACKING_LEVELS
 from .packing import check_resolution
+from .record import GRAIN_MODELS, TESTS, _check_inputs, _code_hash, run, run_cache_key
 
-TESTS = ("bend", "compression", "grit_shear")
-GRAIN_MODELS = ("clump", "cluster")
+__all__ = ["COMPARE_PACKINGS", "GRAIN_MODELS", "SEEDED", "TESTS", "add_cli_options", "calibrate", "cli_options",
+           "code_hash", "default_seeds", "params_hash", "run", "run_cache_key", "run_key", "set_threads"]
 
+#: a run's numbers depend on its seed: the seed draws the packing
+SEEDED = True
 
-def _versions() -> dict:
-    import numba
-    import numpy
-    import scipy
-
-    try:
-        from importlib.metadata import version
-        dtrs = version("dtrs")
-    except Exception:
-        dtrs = "unknown"
-    return {"dtrs": dtrs, "numpy": numpy.__version__, "numba": numba.__version__, "scipy": scipy.__version__}
-
-
-def _check_inputs(layout, test, resolution, seed, params, grain_model):
-    if test not in TESTS:
-        raise ValueError(f"test = {test!r}: allowed {list(TESTS)}")
-    check_resolution(resolution)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed = {seed!r}: allowed an integer >= 0")
-    if grain_model not in GRAIN_MODELS:
-        raise ValueError(f"grain_model = {grain_model!r}: allowed {list(GRAIN_MODELS)}")
-    if isinstance(layout, str):
-        layout = get_layout(layout)
-    if not isinstance(layout, Layout):
-        raise ValueError(f"layout = {layout!r}: allowed a cases.Layout or a case name / spec string")
-    if test == "grit_shear" and (len(layout.grains) != 1 or not layout.allow_surface_cut):
-        raise ValueError(f"test = 'grit_shear' needs a grit layout (one exposed grain, e.g. 'grit-h230'); "
-                         f"got {layout.name!r} with {len(layout.grains)} grains")
-    disc_mm = 2.0 * PACKING_LEVELS[resolution]["mean_radius_mm"]
-    layout.check_resolvable(disc_mm, f"the DEM at {resolution} (discs of {disc_mm:g} mm mean diameter, dem/packing.py)")
-    if test == "compression" and layout.grains:
-        raise ValueError(f"test = 'compression' runs on the matrix only (layout 'matrix'); "
-                         f"got {layout.name!r} with {len(layout.grains)} grains")
-    doc, source = P.load(params, level=resolution)
-    return layout, doc["levels"][resolution], source
-
-
-#: files whose source decides a run's numbers (the run cache's key includes their hash): those every
-#: test uses, and each test's own driver (an edit of one driver keeps the other tests' records)
-_COMMON_SOURCES = ("bonds.py", "contacts.py", "engine.py", "integrate.py", "kick.py", "model.py", "owned.py",
-                   "packing.py", "params.py", "stability.py", "virtual/common.py")
-#: modules a run imports that cannot change its numbers (tests/dem/test_api.py holds the two lists
-#: to every dem module a run imports)
-_NUMBERLESS_SOURCES = ("checkpoint.py", "errors.py")
-_TEST_SOURCES = {"bend": "virtual/bend.py", "compression": "virtual/compression.py",
-                 "grit_shear": "virtual/grit_shear.py"}
-
-
-@functools.lru_cache(maxsize=None)
-def _code_hash(test: str) -> str:
-    """Hash of the sources that decide a ``test`` run's numbers, read once per process (at the first
-    run), so that a long calibration keys its cache on the code it started with even if the files are
-    edited meanwhile."""
-    h = hashlib.sha256()
-    root = Path(__file__).parent
-    for name in _COMMON_SOURCES + (_TEST_SOURCES[test],):
-        h.update(name.encode())
-        h.update((root / name).read_bytes())
-    # of this module, the functions that make the record (not the calibrate wrapper or the docs)
-    for fn in (_check_inputs, run):
-        h.update(inspect.getsource(fn).encode())
-    return h.hexdigest()[:16]
-
-
-def run_cache_key(layout: Layout, test, resolution, seed, level: dict, grain_model, protocol) -> str:
-    """Key of one run in a run cache: the layout's content hash, the test, level, seed, parameter block,
-    grain model, protocol (its dataclass repr) and the hash of the DEM sources that decide the numbers,
-    so an edit of the engine never serves a stale record."""
-    text = json.dumps({"layout": layout.content_hash(), "test": test, "resolution": resolution, "seed": seed,
-                       "params": P.params_hash(level), "grain_model": grain_model, "protocol": repr(protocol),
-                       "code": _code_hash(test)}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:24]
-
-
-def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=None, progress=True, vtk=True,
-        *, grain_model="clump", protocol=None, cache_dir=None, checkpoint="auto") -> ResultRecord:
-    """Run one virtual test and return the shared :class:`cases.ResultRecord`.
-
-    layout: a Layout or a case name / spec; params: None (dem/params/default.json), a path or a dict;
-    out_dir: where result.json and the VTK series go (VTK only if ``vtk``);
-    cache_dir: a run cache (used by the calibration so that a rerun resumes): a record found under
-    :func:`run_cache_key` is returned as it was written, a new one is written there atomically;
-    checkpoint: where a long run saves its state every few minutes (:mod:`dem.checkpoint`) so that the
-    same call, rerun after an interruption, goes on from there: "auto" (the default) puts it beside the
-    run cache's record or in ``out_dir`` (no checkpoint if neither is given), None turns it off, a path
-    names the file. The file is deleted once the record is written."""
-    layout, level, source = _check_inputs(layout, test, resolution, seed, params, grain_model)
-    if not (checkpoint is None or checkpoint == "auto" or isinstance(checkpoint, (str, Path))):
-        raise ValueError(f"checkpoint = {checkpoint!r}: allowed 'auto', None or a file path")
-    key = run_cache_key(layout, test, resolution, seed, level, grain_model, protocol)
-    if cache_dir is not None:
-        path = Path(cache_dir) / f"{test}-{key}.json"
-        if path.exists():
-            rec = ResultRecord.load(path)
-            if out_dir is not None:
-                rec.save(Path(out_dir) / "result.json")
-            return rec
-        if checkpoint == "auto":
-            checkpoint = Path(cache_dir) / f"{test}-{key}.checkpoint.npz"
-        rec = run(layout, test, resolution, seed, params, out_dir, progress, vtk, grain_model=grain_model,
-                  protocol=protocol, checkpoint=checkpoint)
-        rec.save(path)
-        return rec
-    if checkpoint == "auto":
-        checkpoint = None if out_dir is None else Path(out_dir) / f"checkpoint_{test}.npz"
-    ck = None
-    if checkpoint is not None:
-        from .checkpoint import Checkpoint
-        ck = Checkpoint(checkpoint, key)
-    from .virtual.bend import BendProtocol, run_bend
-    from .virtual.common import make_simulation
-    from .virtual.compression import CompressionProtocol, run_compression
-    from .virtual.grit_shear import run_grit_shear
-
-    t0 = time.perf_counter()
-    frame = None
-    if out_dir is not None and vtk:
-        from .vtk import VtkSeries
-        frame = VtkSeries(out_dir, prefix=f"dem_{test}")
-    spec = layout.specimen
-    if test == "bend":
-        proto = protocol or BendProtocol()
-        sim = make_simulation(layout, level, resolution, seed, grain_model, inertia_scale=proto.inertia_scale)
-        out = run_bend(sim, layout, proto, progress, frame, checkpoint=ck)
-    elif test == "compression":
-        proto = protocol or CompressionProtocol()
-        sim = make_simulation(None, level, resolution, seed, grain_model, box_mm=(proto.side_mm, proto.side_mm))
-        out = run_compression(sim, proto, progress, frame, checkpoint=ck)
-    else:
-        from .virtual.grit_shear import GRIT_RADIUS_SCALE
-        sim = make_simulation(layout, level, resolution, seed, grain_model, radius_scale=GRIT_RADIUS_SCALE)
-        out = run_grit_shear(sim, layout, protocol, progress, frame, checkpoint=ck)
-    wall = time.perf_counter() - t0
-    if ck is not None:
-        wall += ck.wall_before_s      # the earlier processes' share of a resumed run
-    if frame is not None:
-        frame.close()
-    extra = {k: v for k, v in out.items() if k not in ("deflection_mm", "force_n", "peak_force_n", "trs_mpa",
-                                                         "stiffness_n_per_mm", "crack_path_mm", "debonded_grains",
-                                                         "ucs_mpa", "e_gpa", "nu", "critical_force_n")}
-    extra.update({"energies_j_per_m": sim.energies(), "dt_s": sim.dt, "dt_crit_s": sim.dt_crit,
-                  "timestep_rule": sim.timestep_rule, "steps": sim.step,
-                  "model": sim.model.stats, "grain_model": grain_model, "local_damping": sim.alpha,
-                  "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads})
-    if ck is not None:
-        extra["checkpoint"] = ck.info()
-    if test == "compression":
-        rec = ResultRecord(test=test, solver="dem", case=layout.label, resolution=resolution,
-                           layout_hash=layout.content_hash(), thickness_mm=spec.thickness_mm,
-                           deflection_mm=out["deflection_mm"],
-                           force_n=[f * spec.thickness_mm for f in out["force_n_per_mm"]],
-                           peak_force_n=max(out["force_n_per_mm"]) * spec.thickness_mm,
-                           ucs_mpa=out["ucs_mpa"], e_gpa=out["e_gpa"], nu=out["nu"])
-    else:
-        rec = ResultRecord(test=test, solver="dem", case=layout.label, resolution=resolution,
-                           layout_hash=layout.content_hash(), thickness_mm=spec.thickness_mm,
-                           deflection_mm=out["deflection_mm"], force_n=out["force_n"],
-                           peak_force_n=out["peak_force_n"], trs_mpa=out.get("trs_mpa"),
-                           stiffness_n_per_mm=out.get("stiffness_n_per_mm"),
-                           stiffness_definition="load_pin_travel" if out.get("stiffness_n_per_mm") is not None else None,
-                           critical_force_n=out.get("critical_force_n"),
-                           crack_path_mm=out.get("crack_path_mm", []), debonded_grains=out.get("debonded_grains", []))
-    rec.wall_s = wall
-    rec.seed = seed
-    rec.params_hash = P.params_hash(level)
-    rec.params_source = source
-    rec.versions = _versions()
-    rec.extra = extra
-    rec.validate()
-    if out_dir is not None:
-        rec.save(Path(out_dir) / "result.json")
-    if ck is not None:
-        ck.clear()
-    return rec
-
+#: packings (seeds 0 .. N-1) of the bend cross-check (``dtrs compare``) by level: the matrix bar's TRS
+#: scatters by about +-26 % between packings at coarse and at default (its modulus by 1.9 %;
+#: docs/validation-dem.md), so both run three, as their calibrations do; fine runs one (a fine bend
+#: takes about an hour on two threads)
+COMPARE_PACKINGS = {"coarse": 3, "default": 3}
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None,
-              fit_ucs=False, packings=None, workers=None, scheduler=None) -> dict:
+              fit_ucs=False, packings=None, workers=None, scheduler=None, softening=True) -> dict:
     """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``.
 
     Levels of an existing file at out_path that are not recalibrated are kept; ``start_from`` names one
@@ -214,13 +39,14 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=No
     ``fit_ucs`` fits the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off by default: at coarse
     it costs the Table 5 segment a quarter of its strength, docs/dem.md); ``packings`` fits the matrix
     bar's E and TRS on their mean over that many packings (None: the level's default,
-    :data:`dem.calibrate.DEFAULT_PACKINGS`, what the shipped file used: 3 at coarse, 1 at default);
+    :data:`dem.calibrate.DEFAULT_PACKINGS`);
     ``workers`` / ``scheduler``: the independent runs on a dask LocalCluster of that many processes or on
-    the cluster at that address (the same numbers as one process)."""
+    the cluster at that address (the same numbers as one process); ``softening``: the matrix bonds soften
+    with the lab-derived fracture energy (docs/dem-softening.md; False: brittle)."""
     from .calibrate import calibrate as _calibrate
     return _calibrate(out_path, resolutions=resolutions, progress=progress, start_from=start_from,
                       cache_dir="default" if cache else None, only=only, fit_ucs=fit_ucs, packings=packings,
-                      workers=workers, scheduler=scheduler)
+                      workers=workers, scheduler=scheduler, softening=softening)
 
 
 def params_hash(params=None, resolution="coarse") -> str:
@@ -228,3 +54,109 @@ def params_hash(params=None, resolution="coarse") -> str:
     check_resolution(resolution)
     doc, _ = P.load(params, level=resolution)
     return P.params_hash(doc["levels"][resolution])
+
+
+def default_seeds(check: str, resolution: str) -> tuple[int, ...]:
+    """The packings (seeds) the check ``"compare"`` (the bend cross-check, :data:`COMPARE_PACKINGS`) or
+    ``"grit"`` (the grit-shear check, the calibration's :data:`dem.calibrate.GRIT_PACKINGS`) runs."""
+    check_resolution(resolution)
+    if check == "compare":
+        return tuple(range(COMPARE_PACKINGS.get(resolution, 1)))
+    if check == "grit":
+        from .calibrate import grit_seeds
+        return grit_seeds(resolution)
+    raise ValueError(f"check = {check!r}: allowed 'compare' or 'grit'")
+
+
+def set_threads(threads: int) -> None:
+    """Run the DEM on ``threads`` numba threads in this process (and the processes it starts): sets
+    ``DTRS_DEM_THREADS`` (:func:`dem.engine.threads_for`) and, unless the user set it, the OpenMP wait
+    policy that goes with it (dem/__init__.py: two threads spin). Call it before the first run: the
+    OpenMP runtime reads the policy when numba starts its threads."""
+    import numba.np.ufunc.parallel as numba_parallel
+
+    from . import WAIT_POLICY_GIVEN
+
+    cores = os.cpu_count() or 1
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= cores:
+        raise ValueError(f"--threads = {threads}: allowed 1 .. {cores} (the cores of this machine)")
+    os.environ["DTRS_DEM_THREADS"] = str(threads)
+    if WAIT_POLICY_GIVEN:
+        return
+    policy = "ACTIVE" if threads >= 2 else "PASSIVE"
+    if numba_parallel._is_initialized and os.environ.get("OMP_WAIT_POLICY") != policy:
+        import warnings
+        warnings.warn(f"dem: numba's threads were started before set_threads({threads}); they keep the wait "
+                      f"policy {os.environ.get('OMP_WAIT_POLICY')} (two sleeping threads are slower)",
+                      stacklevel=2)
+    os.environ["OMP_WAIT_POLICY"] = policy
+
+
+def add_cli_options(command: str, parser) -> list:
+    """Add the DEM's own options of ``dtrs COMMAND`` to ``parser`` (an argparse parser or argument group);
+    returns the actions added (the command line refuses them when another solver is chosen)."""
+    from .calibrate import DEFAULT_PACKINGS
+
+    add = parser.add_argument
+    if command == "run":
+        return [add("--threads", type=int, default=None, metavar="N",
+                    help="DEM threads (default 1, or DTRS_DEM_THREADS); 2 pays off only on an otherwise idle "
+                         "machine (docs/speed.md)")]
+    if command == "compare":
+        shown = ", ".join(f"{n} at {lvl}" for lvl, n in COMPARE_PACKINGS.items())
+        return [add("--packings", type=int, default=None, metavar="N",
+                    help=f"run the DEM on N packings (seeds 0 .. N-1) and report means and their spread; "
+                         f"the FEM runs once. Default {shown} (one packing is one draw: the matrix bar's TRS "
+                         f"scatters by about +-26 %% between packings), 1 at the other levels")]
+    if command == "calibrate":
+        shown = ", ".join(f"{n} at {lvl}" for lvl, n in DEFAULT_PACKINGS.items())
+        return [
+            add("--start-from", metavar="LEVEL", choices=P.LEVELS, default=None,
+                help="start from this level of --out instead of Table 4 (e.g. coarse for default)"),
+            add("--diamond-only", action="store_true",
+                help="run only the diamond family's step (Table 2) on the levels --out holds"),
+            add("--fit-ucs", action="store_true",
+                help="fit the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off: UCS reported)"),
+            add("--no-cache", action="store_true",
+                help="do not keep finished runs (by default a rerun resumes from them)"),
+            add("--packings", type=int, default=None, metavar="N",
+                help=f"fit the matrix bar's E and TRS on the mean over N packings (default: as the shipped "
+                     f"file, {shown})"),
+            add("--workers", type=int, default=None, metavar="N",
+                help="run the independent runs (packings, grit packings) side by side on a dask LocalCluster "
+                     "of N single-thread processes (default: one process)"),
+            add("--scheduler", default=None, metavar="ADDR",
+                help="... or on the dask cluster at ADDR (e.g. tcp://10.0.0.5:8786)"),
+        ]
+    return []
+
+
+def cli_options(command: str, args) -> dict:
+    """The keyword arguments of the library call behind ``dtrs COMMAND`` made of the DEM's own options in
+    ``args`` (checked here); ``run`` sets the thread count of this process instead (:func:`set_threads`)."""
+    if command == "run":
+        if args.threads is not None:
+            set_threads(args.threads)
+        return {}
+    if command == "compare":
+        packings = args.packings if args.packings is not None else len(default_seeds("compare", args.resolution))
+        if isinstance(packings, bool) or not isinstance(packings, int) or packings < 1:
+            raise ValueError(f"--packings = {packings}: allowed an integer >= 1")
+        return {"seeds": tuple(range(packings))}
+    if command == "calibrate":
+        return {"start_from": args.start_from, "cache": not args.no_cache,
+                "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs,
+                "packings": args.packings, "workers": args.workers, "scheduler": args.scheduler}
+    return {}
+
+def code_hash(test: str = "bend") -> str:
+    """Hash of the DEM sources that decide a ``test`` run's numbers (the ``code`` field of
+    :func:`run_cache_key`); compare.store keys its DEM entries on it."""
+    return _code_hash(test)
+
+
+def run_key(layout, test="bend", resolution="coarse", seed=0, params=None) -> str:
+    """:func:`run_cache_key` of a :func:`run` with the default grain model and protocol (the key
+    compare.store files the run under, so the store and the calibration's run cache share one rule)."""
+    layout, level, _ = _check_inputs(layout, test, resolution, seed, params, "clump")
+    return run_cache_key(layout, test, resolution, seed, level, "clump", None)

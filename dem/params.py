@@ -25,6 +25,8 @@ Fields of every family (SI):
 ``pb_shear_pa``             parallel-bond shear strength tau_c  [Pa]
 ``cb_tensile_pa``           contact-bond normal strength, as a stress over 2 r_min t  [Pa] (0: no contact bond)
 ``cb_shear_pa``             contact-bond shear strength, as a stress over 2 r_min t  [Pa]
+``pb_fracture_energy_j_m2`` G_f, energy per crack area the parallel bond dissipates as it softens
+                            [J/m^2] (optional, default 0: brittle, PC2004's law; dem.bonds, docs/dem-softening.md)
 ==========================  =============================================================
 
 ``density_kg_m3`` is required for ``matrix`` and ``diamond`` (particle families).
@@ -43,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cases.paramfile import read_params
+
 FORMAT = "dtrs-dem-params"
 VERSION = 1
 LEVELS = ("coarse", "default", "fine")
@@ -51,8 +55,11 @@ FAMILY_INDEX = {name: k for k, name in enumerate(FAMILIES)}
 BOND_FIELDS = (
     "contact_modulus_pa", "contact_kn_ks", "friction",
     "pb_modulus_pa", "pb_kn_ks", "pb_radius_multiplier", "pb_tensile_pa", "pb_shear_pa",
-    "cb_tensile_pa", "cb_shear_pa",
+    "cb_tensile_pa", "cb_shear_pa", "pb_fracture_energy_j_m2",
 )
+#: fields a family block may leave out, with the value it then takes (0 J/m^2: the brittle parallel bond, so
+#: the files written before the softening law read as they did)
+OPTIONAL_FIELDS = {"pb_fracture_energy_j_m2": 0.0}
 PARTICLE_FAMILIES = ("matrix", "diamond")
 DEFAULT_PATH = Path(__file__).with_name("params") / "default.json"
 
@@ -76,7 +83,7 @@ TABLE4_START = {
                      pb_tensile_pa=3e8, pb_shear_pa=3e8, cb_tensile_pa=6e7, cb_shear_pa=6e7),
 }
 
-_NONNEGATIVE = {"cb_tensile_pa", "cb_shear_pa", "friction"}
+_NONNEGATIVE = {"cb_tensile_pa", "cb_shear_pa", "friction", "pb_fracture_energy_j_m2"}
 
 
 def starting_params(levels=LEVELS) -> dict:
@@ -94,6 +101,7 @@ def validate_family(level: str, family: str, block) -> dict:
     if not isinstance(block, dict):
         raise ValueError(f"{where} = {block!r}: must be an object with fields {list(BOND_FIELDS)}")
     required = BOND_FIELDS + (("density_kg_m3",) if family in PARTICLE_FAMILIES else ())
+    block = {**{k: v for k, v in OPTIONAL_FIELDS.items() if k not in block}, **block}
     for name in required:
         if name not in block:
             raise ValueError(f"{where}.{name}: missing; required fields: {list(required)}")
@@ -145,31 +153,24 @@ def validate(doc, level: str | None = None) -> dict:
 
 def load(params=None, level: str | None = None) -> tuple[dict, str]:
     """Resolve ``params`` (None = shipped default file, a path, or a dict) -> (validated doc, source)."""
-    if params is None:
-        params = DEFAULT_PATH
-    if isinstance(params, (str, Path)):
-        path = Path(params)
-        if not path.is_file():
-            raise ValueError(f"params = {str(path)!r}: no such file")
-        try:
-            doc = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"params = {str(path)!r}: not valid JSON ({exc})") from None
-        return validate(doc, level), str(path)
-    if isinstance(params, dict):
-        return validate(params, level), "dict"
-    raise ValueError(f"params = {params!r}: allowed None, a path to a JSON file, or a dict")
+    doc, source = read_params(params, DEFAULT_PATH)
+    return validate(doc, level), source
 
 
 def params_hash(level_block: dict) -> str:
-    """sha256 of one level's family blocks (sorted keys): identifies the numbers used."""
+    """sha256 of one level's family blocks (sorted keys): identifies the numbers used. An optional field at
+    its default (:data:`OPTIONAL_FIELDS`) is left out, so a block hashes the same with or without it (and as
+    it did before the field existed)."""
+    level_block = {fam: ({k: v for k, v in blk.items() if not (k in OPTIONAL_FIELDS and v == OPTIONAL_FIELDS[k])}
+                         if isinstance(blk, dict) else blk) for fam, blk in level_block.items()}
     text = json.dumps(level_block, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def family_table(level_block: dict) -> np.ndarray:
     """(3, len(TABLE_COLUMNS)) float64 table the kernels index by family id."""
-    return np.array([[level_block[f][c] for c in TABLE_COLUMNS] for f in FAMILIES], dtype=np.float64)
+    return np.array([[level_block[f].get(c, OPTIONAL_FIELDS.get(c)) if c in OPTIONAL_FIELDS else level_block[f][c]
+                      for c in TABLE_COLUMNS] for f in FAMILIES], dtype=np.float64)
 
 
 UNBREAKABLE_PA = 1e30
