@@ -84,10 +84,11 @@ def _check_rsa_room(sizes_um: list[float], specimen: Specimen, surface_gap_mm: f
     need = sum(0.5 * math.sqrt(3.0) * (s * 1e-3 + grain_gap_mm) ** 2 for s in sizes_um)
     frac = need / room if room > 0 else math.inf
     if frac > RSA_JAMMING_FRACTION:
+        own = sum(0.5 * math.sqrt(3) * (s * 1e-3) ** 2 for s in sizes_um) / (L * H)
         raise PackingError(
-            f"{who}: {len(sizes_um)} grains ({sum(0.5 * math.sqrt(3) * (s * 1e-3) ** 2 for s in sizes_um) / (L * H):.3f}"
-            f" area fraction) with grain_gap_mm = {grain_gap_mm:g} need {frac:.3f} of the room inside the surface "
-            f"gap; random sequential addition jams at {RSA_JAMMING_FRACTION} (Feder 1980): allowed at most that. "
+            f"{who}: {len(sizes_um)} grains ({own:.3f} area fraction) with grain_gap_mm = {grain_gap_mm:g} need "
+            f"{frac:.3f} of the room inside the surface gap; random sequential addition jams at "
+            f"{RSA_JAMMING_FRACTION} (Feder 1980): allowed at most that. "
             f"Lower count/conc_pct or grain_gap_mm, or use uniform/rows")
 
 
@@ -100,7 +101,8 @@ def _check_size(size_um, who: str, specimen: Specimen | None = None) -> float:
                           f"(smaller than any solver level resolves)")
     if specimen is not None and size_um * 1e-3 >= min(specimen.length_mm, specimen.height_mm):
         raise LayoutError(f"{who}: size_um = {size_um:g}: a grain wider than the {specimen.length_mm:g} x "
-                          f"{specimen.height_mm:g} mm specimen; allowed below {min(specimen.length_mm, specimen.height_mm) * 1e3:g} um")
+                          f"{specimen.height_mm:g} mm specimen; allowed below "
+                          f"{min(specimen.length_mm, specimen.height_mm) * 1e3:g} um")
     return float(size_um)
 
 
@@ -381,7 +383,8 @@ def read_grains_csv(path: str | Path) -> tuple[Grain, ...]:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise LayoutError(f"file: {str(path)!r} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}); "
+        raise LayoutError(f"file: {str(path)!r} is not UTF-8 text (byte {exc.start}: "
+                          f"{raw[exc.start:exc.start + 1]!r}); "
                           f"expected a CSV with columns {', '.join(CSV_COLUMNS)}") from None
     lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
              if line.strip() and not line.lstrip().startswith("#")]

@@ -249,8 +249,9 @@ def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coa
     if todo:
         cluster = None
         if scheduler is None:
+            # dask's scratch space inside the store, not the system's temp folder (docs/reliability.md)
             cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=processes,
-                                   dashboard_address=None)
+                                   dashboard_address=None, local_directory=str(Path(store.root) / ".dask-scratch"))
             client = Client(cluster)
         else:
             client = Client(scheduler)

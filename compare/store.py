@@ -28,7 +28,7 @@ import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from cases import CasesError, Layout, ResultRecord, atomic_write_text, get_layout
+from cases import CasesError, Layout, ResultRecord, atomic_write_text, get_layout, outdir
 from cases.result import RESOLUTIONS, SOLVERS, TESTS
 
 ENV_VAR = "DTRS_STORE"
@@ -134,7 +134,7 @@ class Store:
     def get(self, key: RunKey) -> ResultRecord | None:
         """The finished record of ``key``, or None."""
         path = self.entry_dir(key) / RESULT_FILE
-        if not path.is_file():
+        if not path.is_file() or outdir.is_incomplete(path.parent):
             return None
         try:
             rec = ResultRecord.load(path)
@@ -158,13 +158,20 @@ class Store:
             rec = self.get(key)
             if rec is not None:
                 return rec, True, folder
-        folder.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(folder / KEY_FILE, json.dumps(asdict(key), indent=1))
-        # the solver writes result.json itself (atomically) at the end of the run; VTK and checkpoint beside it
-        rec = _solver_api(solver).run(layout, test=test, resolution=resolution, seed=seed, params=params,
-                                      out_dir=folder, progress=progress, vtk=vtk)
-        rec.versions = {**rec.versions, "code_hash": key.code_hash}
-        rec.save(folder / RESULT_FILE)
+        # one writer per entry, outputs staged and committed as one (cases.outdir): a second run of the same key
+        # is refused, a killed --force leaves the old complete set or one marked incomplete
+        with outdir.writer(folder, what="store entry") as out:
+            if not force:
+                rec = self.get(key)
+                if rec is not None:
+                    return rec, True, folder
+            atomic_write_text(folder / KEY_FILE, json.dumps(asdict(key), indent=1))
+            staging = out.begin()       # the solver's VTK and checkpoint go here until the run is complete
+            rec = _solver_api(solver).run(layout, test=test, resolution=resolution, seed=seed, params=params,
+                                          out_dir=staging, progress=progress, vtk=vtk)
+            rec.versions = {**rec.versions, "code_hash": key.code_hash}
+            rec.save(staging / RESULT_FILE)
+            out.commit()
         return rec, False, folder
 
     # ------------------------------------------------------------ listing and clean-up
@@ -172,8 +179,8 @@ class Store:
         out = []
         if not self.root.is_dir():
             return out
-        for solver_dir in sorted(p for p in self.root.iterdir() if p.is_dir()):
-            for d in sorted(p for p in solver_dir.iterdir() if p.is_dir()):
+        for solver_dir in sorted(p for p in self.root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+            for d in sorted(p for p in solver_dir.iterdir() if p.is_dir() and not p.name.startswith(".")):
                 size = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
                 key = rec = None
                 try:

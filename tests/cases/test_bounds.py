@@ -224,7 +224,8 @@ def test_a_10000_grain_csv_is_refused_at_once(tmp_path):
     """The issue's case: a valid 10,000-grain layout was accepted and the FEM then meshed for minutes."""
     xs, ys = np.meshgrid(np.linspace(0.2, 29.8, 250), np.linspace(0.2, 5.8, 40))
     path = tmp_path / "g.csv"
-    path.write_text("x_mm,y_mm,size_um,angle_deg\n" + "".join(f"{x},{y},20,0\n" for x, y in zip(xs.ravel(), ys.ravel())))
+    rows = "".join(f"{x},{y},20,0\n" for x, y in zip(xs.ravel(), ys.ravel()))
+    path.write_text("x_mm,y_mm,size_um,angle_deg\n" + rows)
     t0 = time.perf_counter()
     with pytest.raises(LayoutError, match="MAX_GRAINS = 1000"):
         read_grains_csv(path)
