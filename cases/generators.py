@@ -21,10 +21,9 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .errors import LayoutError, PackingError
-from .geometry import hexagon_vertices, polygon_gaps, surface_gaps
+from .geometry import hexagon_vertices, kdtree, polygon_gaps, surface_gaps
 from .grain import Grain
 from .layout import (
     DEFAULT_GRAIN_GAP_MM,
@@ -158,7 +157,7 @@ def uniform(
         if specimen.height_mm / n_rows < size_um * 1e-3:
             break
         centres = _staggered_centres(n, n_rows, specimen)
-        nn = cKDTree(centres).query(centres, k=2)[0][:, 1].min() if n > 1 else math.inf
+        nn = kdtree(centres).query(centres, k=2)[0][:, 1].min() if n > 1 else math.inf
         if nn <= best_nn:
             continue
         grains = tuple(Grain(float(x), float(y), size_um, angle_deg) for x, y in centres)
@@ -215,7 +214,7 @@ def _rsa(
                 # candidates near a placed grain, through a k-d tree of the placed centres (a dense candidate x
                 # placed distance matrix made 1000 grains take seconds)
                 if tree is None:
-                    tree = cKDTree(placed_xy)
+                    tree = kdtree(placed_xy)
                 cand = np.flatnonzero(valid)
                 near = tree.query_ball_point(np.column_stack((xs[cand], ys[cand])), R + placed_r.max() + grain_gap_mm)
                 ci = np.repeat(cand, [len(n) for n in near])

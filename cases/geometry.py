@@ -11,6 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def kdtree(points):
+    """``scipy.spatial.cKDTree(points)``, scipy imported on first use: a command that refuses its input before
+    building a layout starts without it (about a third of the CPU time of ``dtrs cases show``)."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points)
+
+
 def hexagon_vertices(x_mm, y_mm, size_mm, angle_deg) -> np.ndarray:
     """(N, 6, 2) vertices of hexagons given centres, sizes across flats, rotations."""
     x = np.atleast_1d(np.asarray(x_mm, dtype=float))
@@ -76,13 +84,11 @@ class HexagonIndex:
     about (n + N) log N, not n N."""
 
     def __init__(self, vertices: np.ndarray):
-        from scipy.spatial import cKDTree
-
         self.vertices = np.asarray(vertices, dtype=float).reshape(-1, 6, 2)
         self.centres = self.vertices.mean(axis=1)
         self.reach = float(np.linalg.norm(self.vertices - self.centres[:, None, :], axis=2).max()) \
             if len(self.vertices) else 0.0
-        self.tree = cKDTree(self.centres) if len(self.vertices) else None
+        self.tree = kdtree(self.centres) if len(self.vertices) else None
 
     def containing(self, points, tol: float = 1e-12) -> np.ndarray:
         """For each point (n, 2), the index of a hexagon holding it strictly inside (every edge's cross

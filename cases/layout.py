@@ -19,10 +19,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .errors import LayoutError
-from .geometry import hexagon_vertices, polygon_gaps, surface_gaps
+from .geometry import hexagon_vertices, kdtree, polygon_gaps, surface_gaps
 from .grain import MAX_ANGLE_DEG, MIN_GRAIN_SIZE_UM, Grain  # noqa: F401  (the bounds, re-exported)
 from .specimen import Specimen
 
@@ -134,7 +133,7 @@ class Layout:
         """Pairs of grains closer than min_gap, with their gaps (-1 where overlapping)."""
         centres = self.centres_mm()
         radii = self.sizes_mm() / math.sqrt(3.0)
-        tree = cKDTree(centres)
+        tree = kdtree(centres)
         pairs = tree.query_pairs(2.0 * radii.max() + min_gap, output_type="ndarray")
         if pairs.size == 0:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
@@ -195,7 +194,7 @@ class Layout:
         """Centre-to-centre distance of each grain to its nearest neighbour (mm)."""
         if self.count < 2:
             return np.full(self.count, np.nan)
-        d, _ = cKDTree(self.centres_mm()).query(self.centres_mm(), k=2)
+        d, _ = kdtree(self.centres_mm()).query(self.centres_mm(), k=2)
         return d[:, 1]
 
     @property

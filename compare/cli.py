@@ -332,7 +332,12 @@ def _out_folder(args) -> None:
     check_out_dir(args.out)
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: commands that need no solver: their parser skips the solvers' own options, so that they start without
+#: importing numba, scikit-fem and the solvers (about 0.8 s of CPU) and answer bad input in well under a second
+SOLVERLESS_COMMANDS = ("cases", "measured")
+
+
+def build_parser(solver_options: bool = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dtrs",
         description="Cross-check DEM and FEM models of metal-matrix diamond segments in three-point bending "
@@ -380,7 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--no-vtk", action="store_true", help="skip the VTK files")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
     p_run.add_argument("--json", action="store_true", help="print the result record as JSON")
-    _add_solver_options("run", p_run)
+    if solver_options:
+        _add_solver_options("run", p_run)
     p_run.set_defaults(func=cmd_run)
 
     p_sweep = sub.add_parser("sweep", help="run many cases on dask.distributed (resumable)",
@@ -428,7 +434,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
     p_cmp.add_argument("--quiet", action="store_true")
     p_cmp.add_argument("--json", action="store_true")
-    _add_solver_options("compare", p_cmp)
+    if solver_options:
+        _add_solver_options("compare", p_cmp)
     p_cmp.set_defaults(func=cmd_compare)
 
     p_grit = sub.add_parser("grit", help="grit-shear check of both solvers over grain orientation (Table 3)",
@@ -471,7 +478,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="levels to calibrate (repeatable; default coarse); a DEM file's other levels are kept")
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
-    _add_solver_options("calibrate", p_cal)
+    if solver_options:
+        _add_solver_options("calibrate", p_cal)
     p_cal.set_defaults(func=cmd_calibrate)
 
     from compare.diagnose.command import add_parser as add_diagnose_parser
@@ -481,7 +489,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(solver_options=False) if argv and argv[0] in SOLVERLESS_COMMANDS else build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "seed", None) is None and args.command == "sweep":
         args.seed = [0]

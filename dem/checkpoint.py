@@ -119,7 +119,10 @@ class _Encoder:
         if isinstance(v, np.ndarray):
             return self._array(v)
         if isinstance(v, np.generic):
-            return {"$scalar": self._array(np.asarray(v))["$a"]}
+            # inline, exactly: JSON writes a float by its shortest repr, which reads back to the same double
+            if v.dtype.hasobject or v.dtype.kind not in "biuf":
+                raise TypeError(f"checkpoint: a numpy {v.dtype} scalar is not data")
+            return {"$np": v.dtype.str, "v": v.item()}
         if isinstance(v, list):
             return [self(x) for x in v]
         if isinstance(v, tuple):
@@ -161,8 +164,11 @@ class _Decoder:
             raise ValueError(f"checkpoint: unexpected value {v!r:.80}")
         if "$a" in v:
             return self._array(v["$a"])
-        if "$scalar" in v:
-            return self._array(v["$scalar"])[()]
+        if "$np" in v:
+            dtype = np.dtype(v["$np"])
+            if dtype.kind not in "biuf":
+                raise ValueError(f"checkpoint: a numpy {dtype} scalar is not data")
+            return dtype.type(v["v"])
         if "$view" in v:
             base = self._array(v["$view"])
             dtype = np.dtype(v["dtype"])

@@ -267,3 +267,38 @@ def test_dask_scratch_goes_inside_the_out_tree(tmp_path):
     (item,) = sweep(["matrix"], ["fem"], tmp_path, run=fake_run, progress=False, processes=False)
     scratch = Path(item.error.removeprefix("RuntimeError: "))
     assert scratch.resolve().is_relative_to((tmp_path / ".dask-scratch").resolve()), item.error
+
+
+def test_a_killed_dem_run_goes_on_from_its_staged_checkpoint(tmp_path, monkeypatch):
+    """Through the runner the DEM writes into the staging folder: killed, the out folder holds nothing of the
+    run, its checkpoint waits in OUT/.dtrs-staging, and the same call goes on from it and commits a set whose
+    .pvd lists exactly the frames in the folder."""
+    from dem.engine import Simulation
+
+    class Killed(Exception):
+        pass
+
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "0")
+    real, calls = Simulation.run_steps, {"n": 0}
+
+    def killed_at_10(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 10:
+            raise Killed
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Simulation, "run_steps", killed_at_10)
+    out = tmp_path / "grit"
+    with pytest.raises(Killed):
+        runner.run_case("grit-h230", "dem", test="grit_shear", out_dir=out, progress=False)
+    assert _state(out) == {} and (out / outdir.STAGING_DIR / "checkpoint_grit_shear.npz").is_file()
+    monkeypatch.setattr(Simulation, "run_steps", real)
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "1e9")          # the rerun writes no checkpoint of its own
+    rec, reused = runner.run_case("grit-h230", "dem", test="grit_shear", out_dir=out, progress=False)
+    assert not reused and rec.extra["checkpoint"]["resumed_from_step"] is not None
+    files = _state(out)
+    assert set(files) >= {"result.json", "dem_grit_shear_particles.pvd", "dem_grit_shear_bonds.pvd"}
+    listed = (outdir._pvd_files(out / "dem_grit_shear_particles.pvd")
+              | outdir._pvd_files(out / "dem_grit_shear_bonds.pvd"))
+    assert listed == {n for n in files if n.endswith(".vtp")} and listed
+    assert not (out / outdir.STAGING_DIR).exists()
