@@ -58,3 +58,24 @@ def test_bonded_reference_matrix_bar_is_near_timoshenko():
     timo = 1.0 / (sp.span_mm**3 / (4.0 * e * sp.height_mm**3) + sp.span_mm / (4.0 * 5.0 / 6.0 * g * sp.height_mm))
     k = bonded_gauge_stiffness(lay, p, "coarse", order=1)["k_line_n_per_mm2"]
     assert timo < k < 1.06 * timo
+
+
+def test_stiffness_window_ends_before_the_damage():
+    """A planted curve: slope 1000 N/mm up to the damage onset at 1500 N, softer (400 N/mm) after it,
+    peak 10 kN. The legacy 10-40 % secant reads the softening; the record's window does not."""
+    from cases.result import ResultRecord, secant_stiffness, stiffness_window_forces
+
+    d = np.concatenate((np.linspace(0, 1.5, 7), 1.5 + np.linspace(0, 21.25, 18)[1:]))
+    f = np.where(d <= 1.5, 1000.0 * d, 1500.0 + 400.0 * (d - 1.5))
+    assert f.max() == pytest.approx(10000.0)
+    lo, hi = stiffness_window_forces(10000.0, onset_force_n=1500.0)
+    assert (lo, hi) == (pytest.approx(375.0), pytest.approx(1500.0))  # onset below 20 % of the peak
+    assert secant_stiffness(d, f, lo, hi) == pytest.approx(1000.0)
+    assert secant_stiffness(d, f, 1000.0, 4000.0) < 0.8 * 1000.0  # the legacy band reads the damaged bar
+    assert stiffness_window_forces(10000.0, None) == (pytest.approx(1000.0), pytest.approx(4000.0))
+    assert stiffness_window_forces(10000.0, 3000.0) == (pytest.approx(1000.0), pytest.approx(3000.0))
+    rec = dict(test="bend", solver="fem", case="matrix", resolution="coarse", layout_hash="x", thickness_mm=12.0)
+    ResultRecord(**rec, stiffness_window={"lo_force_n": lo, "hi_force_n": hi, "rule": "r"})
+    ResultRecord(**rec)  # a record without the window (the legacy 10-40 %) still reads
+    with pytest.raises(ValueError, match="stiffness_window"):
+        ResultRecord(**rec, stiffness_window={"lo_force_n": hi, "hi_force_n": lo})
