@@ -23,6 +23,8 @@ import json
 import math
 from pathlib import Path
 
+from cases.paramfile import read_params
+
 from .errors import FEMInputError
 
 DEFAULT_PATH = Path(__file__).parent / "params" / "default.json"
@@ -35,11 +37,24 @@ REQUIRED = {
     "contact": ("penalty_factor",),
 }
 
+#: groups and fields a file may hold beside REQUIRED (free-form ``provenance``); anything else is refused,
+#: as the DEM's parameter files refuse it (a misspelt ``ft_mpaa`` must not leave ``ft_mpa`` at a default)
+OPTIONAL_GROUPS = ("provenance",)
+
 
 def validate(params: dict, where: str = "params") -> dict:
-    """Check every required field is a finite positive number (nu in [0, 0.5)); return a copy."""
+    """Check every required field is a finite positive number (nu in [0, 0.5)) and no group or field is
+    unknown; return a copy."""
     if not isinstance(params, dict):
         raise FEMInputError(f"{where}: expected a dict or a JSON file path, got {type(params).__name__}")
+    unknown = sorted(set(params) - set(REQUIRED) - set(OPTIONAL_GROUPS))
+    if unknown:
+        raise FEMInputError(f"{where}: unknown group(s) {unknown}; allowed {list(REQUIRED) + list(OPTIONAL_GROUPS)}")
+    for group, names in REQUIRED.items():
+        extra = sorted(set(params.get(group) or {}) - set(names)) if isinstance(params.get(group), dict) else []
+        if extra:
+            raise FEMInputError(f"{where}: unknown field(s) {[f'{group}.{e}' for e in extra]}; allowed in "
+                                f"{group}: {list(names)}")
     for group, names in REQUIRED.items():
         if group not in params or not isinstance(params[group], dict):
             raise FEMInputError(f"{where}: missing group {group!r}; required groups {list(REQUIRED)}")
@@ -60,18 +75,8 @@ def validate(params: dict, where: str = "params") -> dict:
 
 def load(params=None) -> tuple[dict, str]:
     """(params, source): None -> the shipped default file, a path, or a dict."""
-    if params is None:
-        params = DEFAULT_PATH
-    if isinstance(params, (str, Path)):
-        path = Path(params)
-        if not path.is_file():
-            raise FEMInputError(f"params = {str(path)!r}: no such file")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise FEMInputError(f"params = {str(path)!r}: not valid JSON ({exc})") from exc
-        return validate(data, where=str(path)), str(path)
-    return validate(params), "dict"
+    data, source = read_params(params, DEFAULT_PATH, error=FEMInputError)
+    return validate(data, where=source if source != "dict" else "params"), source
 
 
 def params_hash(params: dict) -> str:
