@@ -94,9 +94,12 @@ def agreement_dict(res: SeriesResult) -> dict:
             "crack_path_hausdorff_mm": cr.crack_path_hausdorff_mm, "debonded_jaccard": cr.debonded_jaccard,
             "paper": cr.paper,
         }
+    from .store import code_hash
+
     counts = {k: sum(1 for it in res.items if it.status == k) for k in ("done", "reused", "failed")}
     return {
         "resolution": res.resolution, "solvers": list(res.solvers), "layout_seeds": res.plan.layout_seeds,
+        "code_hash": {s: code_hash(s, "bend") for s in res.solvers},
         "packings": res.plan.packings, "wall_s": res.wall_s, "runs": counts,
         "stiffness_definition": "load_pin_travel; stiffness_ratio = K_dem / K_fem",
         "dtrs_definition": "(sigma0 - sigma) / sigma0 * 100 %, sigma0 each solver's own matrix bar; intervals 95 % "
@@ -457,6 +460,8 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
              "Generated; do not edit by hand. Regenerate (from the repository root; reuses the result store under "
              "`out/paper/store`, recomputes what the current code has not run) with:", "",
              f"    {RESULTS_COMMAND}" + ("" if not missing else f"  # as generated: --solver {agr['solvers'][0]}"),
+             "", "Made by the solvers' code of hash " + ", ".join(f"{s} `{h}`" for s, h in agr["code_hash"].items())
+             + " (compare.store.code_hash; a change of the solver's sources changes it and the command recomputes).",
              "", f"Resolution {agr['resolution']}; solvers {', '.join(agr['solvers'])}; {agr['layout_seeds']} layout "
              f"seeds per random case; DEM packings {agr['packings']}. {r['done'] + r['reused']} runs finished, "
              f"{r['failed']} failed. Cases with a D_TRS: " + ", ".join(f"{s} {n} of {len(agr['cases'])}"

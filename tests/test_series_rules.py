@@ -273,3 +273,29 @@ def test_report_of_constructed_records(tmp_path):
     page = paths["html"].read_text()
     assert page.count("data:image/png;base64,") == 3             # D_TRS vs L_total, forces, cracks (no VTK here)
     assert "rows-3" in summary_table(agr)
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["compare", "paper", "--layout-seeds", "0"], "--layout-seeds = 0: allowed an integer >= 1"),
+    (["compare", "rows", "conc-33"], "case 'conc-33': not in the catalogue"),
+    (["compare", "rows", "--packings", "0"], "--packings = 0"),
+    (["compare", "dist-D1", "--results-md", "x.md"], "series options"),
+    (["compare", "rows", "grit-h230"], "grit-shear case"),
+])
+def test_series_compare_refuses_bad_input_before_any_run(capsys, tmp_path, argv, fragment):
+    from compare.cli import main
+
+    code = main(argv + ["--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and fragment in err and err.startswith("dtrs: error:")
+    assert not (tmp_path / "store").exists()
+
+
+@pytest.mark.parametrize("argv", [["compare", "--help"], ["store", "--help"], ["store", "ls", "--help"],
+                                  ["store", "gc", "--help"]])
+def test_help_of_the_series_commands(capsys, argv):
+    from compare.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 0 and "usage: dtrs" in capsys.readouterr().out

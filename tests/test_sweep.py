@@ -65,14 +65,17 @@ def test_run_case_checks_arguments_before_work(tmp_path):
 
 
 def test_run_case_reuses_only_a_matching_record(tmp_path):
-    from dem.api import params_hash
+    from dem.api import code_hash, params_hash
 
     layout = get_layout("conc-25")
     h = params_hash(None, "coarse")
     rec = ResultRecord(test="bend", solver="dem", case="conc-25", resolution="coarse",
-                       layout_hash=layout.content_hash(), thickness_mm=12.0, trs_mpa=800.0, seed=0, params_hash=h)
+                       layout_hash=layout.content_hash(), thickness_mm=12.0, trs_mpa=800.0, seed=0, params_hash=h,
+                       versions={"code_hash": code_hash("bend")})
     rec.save(tmp_path / "result.json")
     assert finished_record(tmp_path, layout, "dem", "bend", "coarse", 0, h) == rec
+    assert finished_record(tmp_path, layout, "dem", "bend", "coarse", 0, h, code_hash("bend")) == rec
+    assert finished_record(tmp_path, layout, "dem", "bend", "coarse", 0, h, "edited-solver") is None
     assert finished_record(tmp_path, layout, "dem", "bend", "default", 0, h) is None
     assert finished_record(tmp_path, layout, "dem", "bend", "coarse", 1, h) is None
     assert finished_record(tmp_path, layout, "dem", "bend", "coarse", 0, "recalibrated") is None
