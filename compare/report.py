@@ -439,7 +439,8 @@ def write_report(res: SeriesResult, out: str | Path) -> dict[str, Path]:
 
 
 # ------------------------------------------------------------------ docs/results.md
-def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: str | Path) -> Path:
+def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: str | Path,
+                     command: str = RESULTS_COMMAND) -> Path:
     """docs/results.md from one series run: what ran, the tables, the verdicts, the figures (copied next to
     it under results/), and what has not run."""
     import shutil
@@ -459,7 +460,7 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
     lines = ["# Results: the paper's series in both solvers", "",
              "Generated; do not edit by hand. Regenerate (from the repository root; reuses the result store under "
              "`out/paper/store`, recomputes what the current code has not run) with:", "",
-             f"    {RESULTS_COMMAND}" + ("" if not missing else f"  # as generated: --solver {agr['solvers'][0]}"),
+             f"    {command}",
              "", "Made by the solvers' code of hash " + ", ".join(f"{s} `{h}`" for s, h in agr["code_hash"].items())
              + " (compare.store.code_hash; a change of the solver's sources changes it and the command recomputes).",
              "", f"Resolution {agr['resolution']}; solvers {', '.join(agr['solvers'])}; {agr['layout_seeds']} layout "
@@ -480,9 +481,10 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
     for k in sorted(by_claim):
         vs = by_claim[k]
         got = {s: vs[s]["verdict"] for s in agr["solvers"] if s in vs}
-        same = len(set(got.values())) == 1 and len(got) > 1
-        lines.append(f"- Claim {k}, {CLAIMS[k]}: " + "; ".join(f"{s} **{g}**" for s, g in got.items())
-                     + (" (the solvers agree)" if same else " (the solvers differ)" if len(got) > 1 else "")
+        real = {s: g for s, g in got.items() if g != "not run"}
+        agree = "" if len(real) < 2 else " (the solvers agree)" if len(set(real.values())) == 1 else \
+            " (the solvers differ)"
+        lines.append(f"- Claim {k}, {CLAIMS[k]}: " + "; ".join(f"{s} **{g}**" for s, g in got.items()) + agree
                      + "".join(f"; {s}: {vs[s]['reason']}" + (f" [D3/D4: {vs[s]['reading']}]" if vs[s].get('reading')
                                                             else "") for s in vs))
     both = [c for c in agr["cases"].values() if c["stiffness_ratio"] is not None]

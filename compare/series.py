@@ -172,20 +172,23 @@ def render_layout(plan: Plan) -> str | None:
 
 
 def jobs_of(plan: Plan, solvers: tuple[str, ...]) -> list[tuple[str, str, int]]:
-    """(solver, member, solver seed) of every run the plan needs, the matrix bar first, members once."""
-    members: list[str] = ["matrix"]
-    seen = {get_layout("matrix").content_hash()}
-    for it in plan.cases.values():
-        for m in it.members:
+    """(solver, member, solver seed) of every run the plan needs, each layout once, in the order a sweep
+    stopped early leaves the most behind: the matrix bar (sigma0) first, then every case's first layout
+    with each solver's first seed, then the second layouts, ... and the DEM's further packings last."""
+    rank: dict[str, tuple[int, int]] = {"matrix": (0, 0)}
+    seen = {get_layout("matrix").content_hash(): "matrix"}
+    for c, it in enumerate(plan.cases.values()):
+        for k, m in enumerate(it.members):
             h = get_layout(m).content_hash()
             if h not in seen:
-                seen.add(h)
-                members.append(m)
+                seen[h] = m
+                rank[m] = (k + 1, c)
     out = []
-    for m in members:
+    for m in rank:
         for solver in solvers:
             for seed in (range(plan.packings) if solver in STOCHASTIC else (0,)):
                 out.append((solver, m, seed))
+    out.sort(key=lambda j: (min(j[2], 1), rank[j[1]], j[2], solvers.index(j[0])))
     return out
 
 
@@ -395,7 +398,8 @@ def aggregate(plan: Plan, solvers: tuple[str, ...], items: list[RunItem], resolu
                 per_layout.append({"member": member, "layout_seed": lseed, "trs_per_packing": trs,
                                    "d_trs_pct": float(np.mean(dts)) if dts else None,
                                    "d_trs_per_packing": dts})
-            det = s not in STOCHASTIC
+            # a random case is never a point: its layouts are a sample of its recipe, even with one finished
+            det = s not in STOCHASTIC and not it.random
             layout_means = [p["d_trs_pct"] for p in per_layout if p["d_trs_pct"] is not None]
             if len(it.members) > 1:
                 d_int = interval(layout_means, "layouts", deterministic=det)

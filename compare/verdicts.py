@@ -88,7 +88,7 @@ class CaseData:
     def interval(self, solver: str):
         # the paper's numbers are one PFC2D run each (a DEM: its packing spread is not printed), so they are
         # not points
-        deterministic = solver not in STOCHASTIC and solver != PAPER
+        deterministic = solver not in STOCHASTIC and solver != PAPER and len(self.layouts) <= 1
         basis = "layouts" if len(self.groups.get(solver, [])) > 1 else "packings"
         return interval(self.values(solver), basis, deterministic=deterministic)
 
