@@ -194,7 +194,7 @@ def cmd_compare_series(args, solvers, packings) -> int:
     expand(args.case, layout_seeds=layout_seeds, packings=packings)   # bad names fail here, before any run
     res = run_series(args.case, solvers=solvers, resolution=args.resolution, out=args.out,
                      layout_seeds=layout_seeds, packings=packings, workers=args.workers, scheduler=args.scheduler,
-                     force=args.force, progress=not args.quiet)
+                     force=args.force, progress=not args.quiet, compute=not args.stored_only)
     paths = write_report(res, args.out)
     agr = json.loads(paths["agreement"].read_text())
     if args.results_md:
@@ -224,9 +224,9 @@ def cmd_compare(args) -> int:
         args.case = ["verify-30-40-c50"]
     if _is_series_request(args):
         return cmd_compare_series(args, solvers, packings)
-    if args.results_md or args.scheduler or args.force:
-        raise ValueError("--results-md / --scheduler / --force: series options (a series name, 'paper', several "
-                         "cases or --layout-seeds); the one-case cross-check does not take them")
+    if args.results_md or args.scheduler or args.force or args.stored_only:
+        raise ValueError("--results-md / --scheduler / --force / --stored-only: series options (a series name, "
+                         "'paper', several cases or --layout-seeds); the one-case cross-check does not take them")
     args.case = args.case[0]
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
                    workers=args.workers, progress=not args.quiet, seeds=tuple(range(packings)))
@@ -411,7 +411,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--scheduler", metavar="ADDRESS", help="series: the dask scheduler to run on instead of a "
                                                              "local cluster of --workers processes")
     p_cmp.add_argument("--force", action="store_true", help="series: recompute runs the store already holds")
-    p_cmp.add_argument("--results-md", metavar="FILE", help="series: also write FILE (docs/results.md) from the report")
+    p_cmp.add_argument("--results-md", metavar="FILE",
+                       help="series: also write FILE (docs/results.md) from the report")
+    p_cmp.add_argument("--stored-only", action="store_true",
+                       help="series: run nothing; report from the runs the store holds and list the rest as not run")
     p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")

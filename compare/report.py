@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cases import atomic_write_bytes, atomic_write_text, get_layout
+from cases import atomic_write_bytes, atomic_write_text
 
 from .agreement import dtrs_slope_per_mm, kendall_tau
-from .series import PAPER_SERIES, SeriesResult, interval_dict, render_layout
+from .series import PAPER_SERIES, SeriesResult, interval_dict, layout_of, render_layout
 from .verdicts import CLAIMS, EFFECT_MARGIN_PCT, from_series, paper_inconsistencies, verdict_dict, verdicts
 
 #: the one command that regenerates docs/results.md (named in that file)
@@ -96,7 +96,7 @@ def agreement_dict(res: SeriesResult) -> dict:
         }
     from .store import code_hash
 
-    counts = {k: sum(1 for it in res.items if it.status == k) for k in ("done", "reused", "failed")}
+    counts = {k: sum(1 for it in res.items if it.status == k) for k in ("done", "reused", "failed", "missing")}
     return {
         "resolution": res.resolution, "solvers": list(res.solvers), "layout_seeds": res.plan.layout_seeds,
         "code_hash": {s: code_hash(s, "bend") for s in res.solvers},
@@ -108,6 +108,8 @@ def agreement_dict(res: SeriesResult) -> dict:
         "matrix": {s: interval_dict(iv) for s, iv in res.matrix.items()},
         "failures": [{"solver": it.solver, "layout": it.member, "seed": it.seed, "error": it.error}
                      for it in res.items if it.status == "failed"],
+        "missing": [{"solver": it.solver, "layout": it.member, "seed": it.seed}
+                    for it in res.items if it.status == "missing"],
         "cases": cases,
         "series": series_agreement(res, cdata),
         "verdicts": [verdict_dict(v) for v in verdicts(cdata, res.plan.series, res.solvers)],
@@ -126,7 +128,7 @@ def _series_groups(res: SeriesResult) -> dict[str, list[str]]:
 
 
 def _runs_of(res: SeriesResult, solver: str, member: str):
-    h = get_layout(member).content_hash()
+    h = layout_of(member).content_hash()
     return sorted(((sd, rec) for (s, m, sd), rec in res.records.items() if s == solver and rec.layout_hash == h),
                   key=lambda t: t[0])
 
@@ -151,7 +153,10 @@ def plot_forces(res: SeriesResult, names: list[str], path: Path) -> Path:
         ax.set_ylabel("force (N)", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
+        else:
+            ax.text(0.5, 0.5, "not run", transform=ax.transAxes, ha="center")
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
     fig.tight_layout()
@@ -210,7 +215,7 @@ def plot_cracks(res: SeriesResult, names: list[str], path: Path) -> Path:
     fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.4 * len(names)), squeeze=False)
     for ax, name in zip(axes[:, 0], names):
         member = res.cases[name].case.members[0]
-        plot_layout(get_layout(member), ax=ax)
+        plot_layout(layout_of(member), ax=ax)
         for s in res.solvers:
             for k, (sd, rec) in enumerate(_runs_of(res, s, member)):
                 if rec.crack_path_mm:
@@ -219,8 +224,7 @@ def plot_cracks(res: SeriesResult, names: list[str], path: Path) -> Path:
                             ls="-" if s == "fem" else ("--", ":", "-.")[k % 3],
                             label=f"{s} crack" + (f" (packing {sd})" if s == "dem" else ""))
         ax.set_title(member if member == name else f"{name}: {member}", fontsize=8)
-        handles, labels = ax.get_legend_handles_labels()
-        ax.legend(handles, labels, fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)
@@ -322,7 +326,8 @@ def summary_table(agr: dict) -> str:
         lines.append(f"claim {v['claim']} [{v['solver']}] {v['verdict']:12s} {v['reason']}"
                      + (f"; D3/D4 reading: {v['reading']}" if v.get("reading") else ""))
     r = agr["runs"]
-    lines.append(f"\nruns: {r['done']} computed, {r['reused']} reused, {r['failed']} failed; "
+    lines.append(f"\nruns: {r['done']} computed, {r['reused']} reused, {r['failed']} failed, "
+                 f"{r.get('missing', 0)} not run (not in the store); "
                  f"wall {_f(agr['wall_s'], '.0f')} s")
     return "\n".join(lines)
 
@@ -458,16 +463,26 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
            for s in agr["solvers"]}
     missing = [s for s in ("dem", "fem") if s not in agr["solvers"]]
     lines = ["# Results: the paper's series in both solvers", "",
-             "Generated; do not edit by hand. Regenerate (from the repository root; reuses the result store under "
-             "`out/paper/store`, recomputes what the current code has not run) with:", "",
+             "Generated; do not edit by hand. Regenerate from the repository root with the command below: it reuses "
+             "the result store under its `--out` tree and runs what the store lacks for the current code (add "
+             "`--stored-only` to report the store as it stands without running anything).", "",
              f"    {command}",
              "", "Made by the solvers' code of hash " + ", ".join(f"{s} `{h}`" for s, h in agr["code_hash"].items())
              + " (compare.store.code_hash; a change of the solver's sources changes it and the command recomputes).",
              "", f"Resolution {agr['resolution']}; solvers {', '.join(agr['solvers'])}; {agr['layout_seeds']} layout "
              f"seeds per random case; DEM packings {agr['packings']}. {r['done'] + r['reused']} runs finished, "
-             f"{r['failed']} failed. Cases with a D_TRS: " + ", ".join(f"{s} {n} of {len(agr['cases'])}"
-                                                                   for s, n in ran.items()) + ".", ""]
+             f"{r['failed']} failed, {r.get('missing', 0)} not run. Cases with a D_TRS: "
+             + ", ".join(f"{s} {n} of {len(agr['cases'])}" for s, n in ran.items()) + ".", ""]
     lines += ["## Not run yet", ""]
+    if agr.get("missing"):
+        per = {}
+        for m in agr["missing"]:
+            per.setdefault(m["solver"], []).append(m["layout"] + (f" (packing {m['seed']})" if m["solver"] == "dem"
+                                                                 else ""))
+        for s_, lays in per.items():
+            lines.append(f"- {s_}: {len(lays)} of the plan's runs are not in the store yet (this file was written "
+                         f"with --stored-only), so the cases they belong to rest on fewer layouts (each "
+                         f"interval's n in agreement.json): " + ", ".join(lays) + ".")
     if missing:
         lines.append(f"- {', '.join(missing)}: no run in this report; its verdicts and the DEM/FEM agreement "
                      "(stiffness ratio, crack paths, Jaccard) are missing.")

@@ -23,6 +23,7 @@ together, so it does not enter differences between cases; it is reported beside 
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -44,6 +45,13 @@ RANDOM_KINDS = ("random", "mix")
 STOCHASTIC = ("dem",)
 #: the random series: the paper's six realisations (Fig. A1)
 RANDOM_SERIES_SEEDS = 6
+
+
+@functools.lru_cache(maxsize=None)
+def layout_of(member: str):
+    """The layout of a case name or spec (generated once per process: a random layout's placement is the
+    costly part of keying a run, and every member is keyed, aggregated and drawn)."""
+    return get_layout(member)
 
 
 class SeriesError(CasesError):
@@ -156,7 +164,7 @@ def expand(names: list[str], layout_seeds: int = 3, packings: int = 3) -> Plan:
             it = _case(name, None, layout_seeds)
             cases.setdefault(it.name, it)
     for it in cases.values():
-        lay = get_layout(it.members[0])  # every member of an ensemble has the same count and sizes
+        lay = layout_of(it.members[0])  # every member of an ensemble has the same count and sizes
         it.l_total_mm, it.l_total_circle_mm = lay.l_total_mm, lay.l_total_circle_mm
         it.concentration_pct, it.count = lay.concentration_pct, lay.count
         it.mean_size_um = float(np.mean([g.size_um for g in lay.grains])) if lay.grains else 0.0
@@ -176,10 +184,10 @@ def jobs_of(plan: Plan, solvers: tuple[str, ...]) -> list[tuple[str, str, int]]:
     stopped early leaves the most behind: the matrix bar (sigma0) first, then every case's first layout
     with each solver's first seed, then the second layouts, ... and the DEM's further packings last."""
     rank: dict[str, tuple[int, int]] = {"matrix": (0, 0)}
-    seen = {get_layout("matrix").content_hash(): "matrix"}
+    seen = {layout_of("matrix").content_hash(): "matrix"}
     for c, it in enumerate(plan.cases.values()):
         for k, m in enumerate(it.members):
-            h = get_layout(m).content_hash()
+            h = layout_of(m).content_hash()
             if h not in seen:
                 seen[h] = m
                 rank[m] = (k + 1, c)
@@ -197,7 +205,7 @@ class RunItem:
     solver: str
     member: str
     seed: int
-    status: str                  # "done", "reused" or "failed"
+    status: str                  # "done", "reused", "failed" or "missing" (not in the store, not run)
     folder: str | None = None
     wall_s: float | None = None
     error: str | None = None
@@ -218,12 +226,13 @@ def _task(store_root, solver, member, test, resolution, seed, params, force, vtk
 
 def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coarse", params: dict | None = None,
              workers: int | None = None, scheduler: str | None = None, force: bool = False, progress: bool = True,
-             processes: bool = True, vtk=(TABLE5_CASE,)) -> list[RunItem]:
+             processes: bool = True, vtk=(TABLE5_CASE,), compute: bool = True) -> list[RunItem]:
     """Every run of the plan through the store on dask.distributed (a LocalCluster of ``workers`` processes,
     or the cluster at ``scheduler``); finished runs are reused, failures kept with their message.
 
     ``vtk``: the layouts (case names / specs) whose runs write VTK files, True for all (a coarse FEM bend
-    writes about 100 MB of frames; the report renders only the Table 5 case's)."""
+    writes about 100 MB of frames; the report renders only the Table 5 case's).
+    ``compute=False``: no run at all; what the store lacks comes back with status "missing"."""
     from dask.distributed import Client, LocalCluster, as_completed
 
     from .runner import solver_api
@@ -237,13 +246,14 @@ def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coa
     from .store import run_key
 
     for solver, member, seed in jobs:
-        rec = None if force else store.get(run_key(get_layout(member), solver, "bend", resolution, seed,
-                                                   params.get(solver)))
+        key = run_key(layout_of(member), solver, "bend", resolution, seed, params.get(solver))
+        rec = None if force else store.get(key)
         if rec is not None:
-            key = run_key(get_layout(member), solver, "bend", resolution, seed, params.get(solver))
             results.append(RunItem(solver, member, seed, "reused", str(store.entry_dir(key)), 0.0))
-        else:
+        elif compute:
             todo.append((solver, member, seed))
+        else:
+            results.append(RunItem(solver, member, seed, "missing"))
     bar = None
     if progress:
         from tqdm import tqdm
@@ -358,10 +368,11 @@ def aggregate(plan: Plan, solvers: tuple[str, ...], items: list[RunItem], resolu
 
     records, folders = {}, {}
     for it in items:
-        if it.status != "failed":
+        if it.status in ("done", "reused"):
             records[(it.solver, it.member, it.seed)] = ResultRecord.load(Path(it.folder) / "result.json")
             folders[(it.solver, it.member, it.seed)] = it.folder
-    failed = {(it.solver, it.member, it.seed): it.error for it in items if it.status == "failed"}
+    failed = {(it.solver, it.member, it.seed): it.error or "not run" for it in items
+              if it.status in ("failed", "missing")}
     seeds_of = {s: list(range(plan.packings)) if s in STOCHASTIC else [0] for s in solvers}
 
     matrix = {}
@@ -378,7 +389,7 @@ def aggregate(plan: Plan, solvers: tuple[str, ...], items: list[RunItem], resolu
 
     def rec_of(s, member, sd):
         if member not in hash_of:
-            hash_of[member] = get_layout(member).content_hash()
+            hash_of[member] = layout_of(member).content_hash()
         return by_hash.get((s, hash_of[member], sd))
 
     out = {}
@@ -440,7 +451,7 @@ def aggregate(plan: Plan, solvers: tuple[str, ...], items: list[RunItem], resolu
 def run_series(names: list[str], solvers: tuple[str, ...] = ("dem", "fem"), resolution: str = "coarse",
                out: str | Path = "out/compare", layout_seeds: int = 3, packings: int = 3, workers: int | None = 2,
                scheduler: str | None = None, force: bool = False, progress: bool = True, processes: bool = True,
-               params: dict | None = None, vtk="auto") -> SeriesResult:
+               params: dict | None = None, vtk="auto", compute: bool = True) -> SeriesResult:
     """Expand, run (or reuse) and aggregate; the report is :func:`compare.report.write_report`.
 
     ``vtk``: "auto" writes VTK for the layout whose damage field the report renders (the Table 5 case's own
@@ -453,7 +464,8 @@ def run_series(names: list[str], solvers: tuple[str, ...] = ("dem", "fem"), reso
         vtk = (render_layout(plan),) if plan.cases else ()
     store = Store.at(out)
     items = run_plan(plan, tuple(solvers), store, resolution=resolution, params=params, workers=workers,
-                     scheduler=scheduler, force=force, progress=progress, processes=processes, vtk=vtk)
+                     scheduler=scheduler, force=force, progress=progress, processes=processes, vtk=vtk,
+                     compute=compute)
     res = aggregate(plan, tuple(solvers), items, resolution)
     res.wall_s = time.perf_counter() - t0
     return res

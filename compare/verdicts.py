@@ -40,9 +40,7 @@ from itertools import combinations
 import numpy as np
 from scipy import stats
 
-from cases import get_layout
-
-from .series import PAPER_SERIES, STOCHASTIC, interval
+from .series import PAPER_SERIES, STOCHASTIC, interval, layout_of
 
 #: the smallest D_TRS difference the paper reads as an effect: D1 against D2, 5.1 percentage points
 #: (Sec. 4.3: "The 5.1% difference in D_TRS of distributions D1 and D2 is caused by the spatial difference");
@@ -329,5 +327,5 @@ def from_series(res) -> dict[str, CaseData]:
         if "pfc2d_d_trs_pct" in cr.paper:  # printed, or from the printed TRS against the paper's 1046 MPa
             groups["paper"] = [[float(cr.paper["pfc2d_d_trs_pct"])]]
         out[name] = CaseData(name, list(c.series), c.l_total_mm, c.concentration_pct, c.mean_size_um, c.n_rows,
-                             groups, tuple(get_layout(m).content_hash() for m in c.members))
+                             groups, tuple(layout_of(m).content_hash() for m in c.members))
     return out
