@@ -38,7 +38,7 @@ def one_pass(args, label: str) -> dict:
     from compare.series import render_layout
 
     items = run_plan(plan, tuple(args.solver), store, resolution=args.resolution, workers=args.workers,
-                     progress=not args.quiet, vtk=(render_layout(plan),))
+                     progress=not args.quiet, vtk=(render_layout(plan),), compute=not args.stored_only)
     t["runs_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     res = aggregate(plan, tuple(args.solver), items, args.resolution)
@@ -53,6 +53,7 @@ def one_pass(args, label: str) -> dict:
         done = [it for it in items if it.solver == s and it.status == "done"]
         recs = [res.records[(it.solver, it.member, it.seed)] for it in done]
         per_solver[s] = {"computed": len(done),
+                         "missing": sum(1 for it in items if it.solver == s and it.status == "missing"),
                          "reused": sum(1 for it in items if it.solver == s and it.status == "reused"),
                          "failed": sum(1 for it in items if it.solver == s and it.status == "failed"),
                          "run_wall_sum_s": sum(r.wall_s or 0.0 for r in recs),
@@ -70,6 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", required=True, help="output tree (its store: OUT/store unless DTRS_STORE is set)")
     ap.add_argument("--no-rerun", action="store_true", help="skip the second pass with the full store")
+    ap.add_argument("--stored-only", action="store_true",
+                    help="run nothing: time the passes over what the store holds (the rerun path of a partial store)")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", default=str(Path(__file__).with_suffix(".json")))
     args = ap.parse_args(argv)
@@ -82,18 +85,18 @@ def main(argv=None) -> int:
                                 cwd=Path(__file__).parent).stdout.strip()
     except OSError:
         commit = None
-    row = {"names": args.names, "resolution": args.resolution, "solvers": args.solver,
+    row = {"names": args.names, "resolution": args.resolution, "solvers": args.solver, "stored_only": args.stored_only,
            "layout_seeds": args.layout_seeds, "packings": args.packings, "workers": args.workers,
            "cpus": os.cpu_count(), "load_avg_at_end": os.getloadavg(), "python": platform.python_version(),
            "commit": commit, "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "passes": passes,
            "targets": {"empty_store_s": 1800, "full_store_s": 30}}
     for p in passes:
         st = p["stages"]
-        print(f"{p['pass']:12s} (store held {p['store_finished_before']} runs): " +
+        print(f"{p['pass']:12s} (store held {p['store_finished_before']} finished runs): " +
               ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
         for s, v in p["solvers"].items():
             print(f"  {s}: {v['computed']} computed ({v['run_wall_sum_s']:.0f} s summed), {v['reused']} reused, "
-                  f"{v['failed']} failed")
+                  f"{v['failed']} failed, {v['missing']} not run")
     atomic_write_text(args.json, json.dumps(row, indent=1))
     print(f"wrote {args.json}")
     return 0
