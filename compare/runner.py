@@ -1,37 +1,34 @@
 """Run one virtual test with a chosen solver, resuming finished work.
 
-The solvers never import each other; this module is the one place that
-picks a solver by name. Each solver package exposes ``<solver>.api.run``
-and ``<solver>.api.calibrate`` with the signatures below.
+The solver is reached through :func:`compare.solvers.solver_api`; its
+``params_hash(params, resolution)`` is the hash its records carry. Rerunning
+with the same inputs (layout, test, resolution, seed and parameter content)
+returns the record already on disk instead of recomputing (records are written
+atomically, so a record on disk is a finished one); ``force=True`` recomputes.
 
-Each solver also exposes ``<solver>.api.params_hash(params, resolution)``,
-the hash its records carry, and ``<solver>.api.code_hash(test)``, the hash of
-its sources that decide the numbers (kept in the record's ``versions``).
-Rerunning with the same inputs (layout, test, resolution, seed, parameter
-content and solver code: the rule of the result store, compare/store.py)
-returns the record already on disk instead of recomputing (records are written atomically, so a record on disk is a
-finished one); ``force=True`` recomputes.
+Each solver's ``code_hash(test)`` is the hash of its sources that decide the
+numbers (kept in the record's ``versions``); a record is reused only when it
+matches too: the rule of the result store, compare/store.py.
+
+A run into ``out_dir`` holds the folder for its whole length and writes its
+outputs there as one set (:mod:`cases.outdir`: a lock, a staging folder, a
+journalled commit), so a second run into the same folder is refused and an
+interrupted ``force`` leaves the old complete set or a marked-incomplete one.
 """
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 from cases import CasesError, Layout, ResultRecord, get_layout
-from cases.result import RESOLUTIONS, SOLVERS, TESTS
+from cases import outdir
+from cases.result import RESOLUTIONS, TESTS
+
+from .solvers import RunError, solver_api
+
+__all__ = ["RESULT_FILE", "RunError", "check_run_args", "finished_record", "run_case"]
 
 RESULT_FILE = "result.json"
-
-
-class RunError(CasesError):
-    """Bad arguments to a run, found before any expensive work."""
-
-
-def solver_api(solver: str):
-    if solver not in SOLVERS:
-        raise RunError(f"solver = {solver!r}: allowed {list(SOLVERS)}")
-    return importlib.import_module(f"{solver}.api")
 
 
 def check_run_args(test: str, resolution: str, seed) -> None:
@@ -49,7 +46,7 @@ def finished_record(out_dir: Path, layout: Layout, solver: str, test: str, resol
     resolution, seed, the content of the parameters and, given ``code_hash``, the solver's code: the
     result store's rule, compare/store.py), else None."""
     path = Path(out_dir) / RESULT_FILE
-    if not path.is_file():
+    if not path.is_file() or outdir.is_incomplete(out_dir):
         return None
     try:
         rec = ResultRecord.load(path)
@@ -69,16 +66,23 @@ def run_case(case: str | Layout, solver: str, test: str = "bend", resolution: st
     layout = case if isinstance(case, Layout) else get_layout(case)
     api = solver_api(solver)
     code = api.code_hash(test)
-    if out_dir is not None and not force:
-        # the hash of the parameters' content, so a recalibrated default file is not mistaken for the old one,
-        # and of the solver's code, so an edited solver never serves a stale record (the store's rule)
-        rec = finished_record(Path(out_dir), layout, solver, test, resolution, seed,
-                              api.params_hash(params, resolution), code)
-        if rec is not None:
-            return rec, True
-    rec = api.run(layout, test=test, resolution=resolution, seed=seed, params=params,
-                  out_dir=out_dir, progress=progress, vtk=vtk)
-    rec.versions = {**rec.versions, "code_hash": code}
-    if out_dir is not None:
-        rec.save(Path(out_dir) / RESULT_FILE)
+    if out_dir is None:
+        rec = api.run(layout, test=test, resolution=resolution, seed=seed, params=params, out_dir=None,
+                      progress=progress, vtk=vtk)
+        rec.versions = {**rec.versions, "code_hash": code}
+        return rec, False
+    with outdir.writer(out_dir) as out:        # one writer; an interrupted commit finished first
+        if not force:
+            # the hash of the parameters' content, so a recalibrated default file is not mistaken for the old
+            # one, and of the solver's code, so an edited solver never serves a stale record (the store's rule)
+            rec = finished_record(Path(out_dir), layout, solver, test, resolution, seed,
+                                  api.params_hash(params, resolution), code)
+            if rec is not None:
+                return rec, True
+        staging = out.begin()
+        rec = api.run(layout, test=test, resolution=resolution, seed=seed, params=params,
+                      out_dir=staging, progress=progress, vtk=vtk)
+        rec.versions = {**rec.versions, "code_hash": code}
+        rec.save(staging / RESULT_FILE)
+        out.commit()
     return rec, False

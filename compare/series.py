@@ -235,7 +235,7 @@ def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coa
     ``compute=False``: no run at all; what the store lacks comes back with status "missing"."""
     from dask.distributed import Client, LocalCluster, as_completed
 
-    from .runner import solver_api
+    from .solvers import solver_api
 
     for s in solvers:
         solver_api(s)  # an unknown or broken solver fails here, not in a worker

@@ -43,7 +43,7 @@ class StoreError(CasesError):
 def _solver_api(solver):
     if solver not in SOLVERS:
         raise StoreError(f"solver = {solver!r}: allowed {list(SOLVERS)}")
-    from .runner import solver_api
+    from .solvers import solver_api
 
     return solver_api(solver)
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from cases import Layout, ResultRecord, get_layout
 
 from . import params as P
+from .packing import RESOLUTIONS as PACKING_LEVELS
 from .packing import check_resolution
 
 TESTS = ("bend", "compression", "grit_shear")
@@ -56,6 +57,8 @@ def _check_inputs(layout, test, resolution, seed, params, grain_model):
     if test == "grit_shear" and (len(layout.grains) != 1 or not layout.allow_surface_cut):
         raise ValueError(f"test = 'grit_shear' needs a grit layout (one exposed grain, e.g. 'grit-h230'); "
                          f"got {layout.name!r} with {len(layout.grains)} grains")
+    disc_mm = 2.0 * PACKING_LEVELS[resolution]["mean_radius_mm"]
+    layout.check_resolvable(disc_mm, f"the DEM at {resolution} (discs of {disc_mm:g} mm mean diameter, dem/packing.py)")
     if test == "compression" and layout.grains:
         raise ValueError(f"test = 'compression' runs on the matrix only (layout 'matrix'); "
                          f"got {layout.name!r} with {len(layout.grains)} grains")
@@ -169,7 +172,11 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     extra.update({"energies_j_per_m": sim.energies(), "dt_s": sim.dt, "dt_crit_s": sim.dt_crit,
                   "timestep_rule": sim.timestep_rule, "steps": sim.step,
                   "model": sim.model.stats, "grain_model": grain_model, "local_damping": sim.alpha,
-                  "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads})
+                  "n_broken_bonds": int(len(sim.broken())), "threads": sim.threads,
+                  # the softening parallel bonds (dem.bonds.bond_law): how many there are, how many would snap
+                  # back (brittle at their peak instead), how many are softened but intact at the end
+                  "softening_bonds": {"n": sim.n_softening_bonds, "n_snapback": sim.n_snapback_bonds,
+                                      "n_softened_intact": int(((sim.pb_kap > 1.0) & (sim.pb_ok == 1)).sum())}})
     if ck is not None:
         extra["checkpoint"] = ck.info()
     if test == "compression":
