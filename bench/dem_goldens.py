@@ -16,7 +16,7 @@ deliberate commit: a change that moves a number past its tolerance must say why 
 Tolerances (relative unless named): a run is deterministic, bit for bit, on one machine and any thread
 count (tests/dem/test_kernels_equivalence.py), so they only cover another CPU or compiler version
 reordering floating-point operations. The matrix bar's peak moves by 0.2 % when every disc is moved by
-0.1 nm, the segment's by 1.5 % (docs/dem.md, Timestep: its grains debond in an order a nanometre can change),
+0.1 nm, the segment's by 1.5 % (docs/model-dem.md, Timestep: its grains debond in an order a nanometre can change),
 so 1 % and 3 %; stiffness 1 %; UCS and E 2 %; the debonded-grain count +-2 grains.
 """
 

@@ -83,7 +83,7 @@ def solver_table(kff, rhs, amg: bool = False):
             warnings.simplefilter("ignore")
             an = analyze(kff, mode="supernodal")
             # without the cap: CHOLMOD's compiled-in num_threads(4) OpenMP regions and the OpenBLAS's own
-            # thread count (docs/fem.md, Speed)
+            # thread count (docs/speed.md)
             t_free, fac_free = best_of(lambda: an.cholesky(kff))
         rows["cholmod"]["factor_s_uncapped_threads"] = t_free
         rows["cholmod"]["factor_nnz"] = int(fac_free.L().nnz)

@@ -16,7 +16,7 @@ from . import params as params_mod
 from .record import TESTS, run
 
 __all__ = ["SEEDED", "TESTS", "add_cli_options", "calibrate", "cli_options", "code_hash", "default_seeds", "params_hash",
-           "run"]
+           "run", "shipped_params"]
 
 #: the mesh and the solve are fixed by the layout and the resolution: a run does not depend on its seed
 #: (the seed is recorded only)
@@ -38,6 +38,11 @@ def params_hash(params=None, resolution="coarse") -> str:
     """The params_hash a run with these parameters records (for resuming work)."""
     p, _ = params_mod.load(params)
     return params_mod.params_hash(p)
+
+
+def shipped_params() -> dict:
+    """The shipped parameter file (fem/params/default.json), validated."""
+    return params_mod.load(None)[0]
 
 
 def default_seeds(check: str, resolution: str) -> tuple[int, ...]:

@@ -18,7 +18,7 @@ Why a flat face and not a small cylinder: the earlier tool, a disc of radius
 there; a frictionless contact inclined by phi pushes the grain down (or
 lifts it) with F_x tan(phi), which set the critical force more than the
 bonds did (the same grain at H = 230 um: 36 to 142 N between packings,
-contact points 19 to 46 um below the tool axis; docs/dem.md). The flat face
+contact points 19 to 46 um below the tool axis). The flat face
 pushes horizontally whatever disc it meets, like the lab's blade.
 
 Critical force: the force at the first drop (interfacial debonding), not the
@@ -37,7 +37,7 @@ up to it (``critical_by`` says which fired):
   force keeps rising on the contacts, and the first drop came only when the
   tool had ploughed the grain out: 604 N at 50 deg with the earlier exposure
   definition (all 11 boundary bonds broken before it, 0.28 mm of tool
-  travel), against 71 N at 0 deg (docs/dem.md).
+  travel), against 71 N at 0 deg.
 
 3D force = line force (N/mm) x ``specimen.thickness_mm`` (the grain width,
 cases.generators.grit).
@@ -141,7 +141,7 @@ def run_grit_shear(sim, layout, protocol: GritShearProtocol | None = None, progr
     # too). The set is fixed at the start: a disc switched into the list while already overlapping the face
     # would get its whole overlap force at once and create energy (measured: DemInstabilityError).
     sim.restrict_wall(k, near)
-    bnd = np.nonzero(sim.bfam == 2)[0]
+    bnd = np.nonzero(sim.bfam >= 2)[0]  # boundary bonds, per-grain families too (dem.mechanisms)
     cb0 = sim.cb_ok[bnd].copy()
     travel, force = [0.0], [0.0]
     peak = 0.0
