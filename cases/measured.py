@@ -188,7 +188,16 @@ def load_measured(path: str | Path) -> list[Measurement]:
     path = Path(path)
     if not path.is_file():
         raise MeasuredDataError(f"measured data {str(path)!r}: no such file")
-    return _parse_rows(path.read_text(), str(path))
+    raw = path.read_bytes()
+    if b"\0" in raw:
+        raise MeasuredDataError(f"measured data {str(path)!r}: not a text CSV (it holds NUL bytes: a binary file?); "
+                                f"expected columns {', '.join(COLUMNS)}")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise MeasuredDataError(f"measured data {str(path)!r}: not UTF-8 text (byte {exc.start}); expected a CSV "
+                                f"with columns {', '.join(COLUMNS)}") from None
+    return _parse_rows(text, str(path))
 
 
 def _packaged(name: str) -> list[Measurement]:

@@ -113,6 +113,7 @@ class _Lock:
     def release(self) -> None:
         # the file stays: unlinking a flock-ed file lets a third process lock a new inode beside a second one
         if self.fd is not None:
+            os.ftruncate(self.fd, 0)     # a finished run leaves no holder: only a killed run's pid stays behind
             os.close(self.fd)
             self.fd = None
 

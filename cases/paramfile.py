@@ -23,6 +23,9 @@ def read_params(params, default_path: Path, error: type[Exception] = ValueError)
             return json.loads(path.read_text()), str(path)
         except json.JSONDecodeError as exc:
             raise error(f"params = {str(path)!r}: not valid JSON ({exc})") from None
+        except UnicodeDecodeError as exc:
+            raise error(f"params = {str(path)!r}: not UTF-8 text (byte {exc.start}: a binary file?); expected a "
+                        f"JSON parameter file") from None
     if isinstance(params, dict):
         return copy.deepcopy(params), "dict"
     raise error(f"params = {params!r}: allowed None, a path to a JSON file, or a dict")

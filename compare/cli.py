@@ -90,7 +90,13 @@ def cmd_cases_show(args) -> int:
 
 # ---------------------------------------------------------------- measured
 def cmd_measured(args) -> int:
-    rows = load_measured(args.file) if args.file else paper_lab()
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:     # a second mean of one case: said, not fatal
+        warnings.simplefilter("always")
+        rows = load_measured(args.file) if args.file else paper_lab()
+    for w in caught:
+        print(f"dtrs: warning: {w.message}", file=sys.stderr)
     if args.json:
         print(json.dumps([dict(case=r.case, quantity=r.quantity, value=r.value, std=r.std, n=r.n, note=r.note)
                           for r in rows], indent=1))
@@ -98,7 +104,8 @@ def cmd_measured(args) -> int:
     print(f"{'case':28s} {'quantity':22s} {'value':>9s} {'std':>7s} {'n':>4s}  note")
     for r in rows:
         print(f"{r.case:28s} {r.quantity:22s} {r.value:9.4g} {_fmt(r.std, '.3g'):>7s} {_fmt(r.n, 'd'):>4s}  {r.note}")
-    print(f"\n{len(rows)} rows, all valid ({args.file or 'the paper lab data shipped with dtrs'})")
+    print(f"\n{len(rows)} rows, all valid ({args.file or 'the paper lab data shipped with dtrs'})"
+          + (f"; {len(caught)} warning(s) on stderr" if caught else ""))
     return 0
 
 

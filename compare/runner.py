@@ -71,12 +71,13 @@ def run_case(case: str | Layout, solver: str, test: str = "bend", resolution: st
                       progress=progress, vtk=vtk)
         rec.versions = {**rec.versions, "code_hash": code}
         return rec, False
+    # the hash of the parameters' content, so a recalibrated default file is not mistaken for the old one, and
+    # of the solver's code, so an edited solver never serves a stale record (the store's rule); the parameters
+    # are read before the folder is touched, so a bad parameter file writes nothing
+    params_hash = api.params_hash(params, resolution)
     with outdir.writer(out_dir) as out:        # one writer; an interrupted commit finished first
         if not force:
-            # the hash of the parameters' content, so a recalibrated default file is not mistaken for the old
-            # one, and of the solver's code, so an edited solver never serves a stale record (the store's rule)
-            rec = finished_record(Path(out_dir), layout, solver, test, resolution, seed,
-                                  api.params_hash(params, resolution), code)
+            rec = finished_record(Path(out_dir), layout, solver, test, resolution, seed, params_hash, code)
             if rec is not None:
                 return rec, True
         staging = out.begin()

@@ -83,13 +83,14 @@ def test_console_script_runs():
 
 def test_run_reuses_a_finished_result(capsys, tmp_path):
     from cases import ResultRecord, get_layout
-    from fem.api import params_hash
+    from fem.api import code_hash, params_hash
 
     layout = get_layout("conc-25")
+    # the reuse rule is the store's: layout, test, resolution, seed, parameters and the solver's code
     ResultRecord(test="bend", solver="fem", case="conc-25", resolution="coarse", layout_hash=layout.content_hash(),
                  thickness_mm=12.0, trs_mpa=800.0, peak_force_n=9000.0, stiffness_n_per_mm=5000.0,
-                 stiffness_definition="load_pin_travel", seed=0,
-                 params_hash=params_hash()).save(tmp_path / "result.json")
+                 stiffness_definition="load_pin_travel", seed=0, params_hash=params_hash(),
+                 versions={"code_hash": code_hash("bend")}).save(tmp_path / "result.json")
     code, out, _ = run(capsys, "run", "conc-25", "--solver", "fem", "--out", str(tmp_path))
     assert code == 0 and "reused the finished result" in out and "800" in out
 

@@ -121,6 +121,10 @@ def _fake_api(frames: int, stop_after_frame: int | None = None, tag: str = "new"
             return "p"
 
         @staticmethod
+        def code_hash(test):
+            return "c"
+
+        @staticmethod
         def run(layout, test, resolution, seed, params, out_dir, progress, vtk):
             d = Path(out_dir)
             names = []
@@ -302,3 +306,46 @@ def test_a_killed_dem_run_goes_on_from_its_staged_checkpoint(tmp_path, monkeypat
               | outdir._pvd_files(out / "dem_grit_shear_bonds.pvd"))
     assert listed == {n for n in files if n.endswith(".vtp")} and listed
     assert not (out / outdir.STAGING_DIR).exists()
+
+
+def test_a_finished_run_leaves_no_holder_in_its_lock(tmp_path, capsys):
+    """Only a killed run's pid stays in the lock file: after a normal finish the next run takes the lock
+    without calling it stale."""
+    out = tmp_path / "run"
+    with outdir.writer(out):
+        assert json.loads((out / outdir.LOCK_FILE).read_text())["pid"] == os.getpid()
+    assert (out / outdir.LOCK_FILE).read_text() == ""
+    with outdir.writer(out):
+        pass
+    assert "stale" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["binary", "typo"])
+def test_a_bad_parameter_file_is_named_and_writes_nothing(tmp_path, kind, capsys):
+    """A binary --params file ended in a bare UnicodeDecodeError message that did not name the file; a bad
+    file of either kind is refused before the out folder is made."""
+    from compare.cli import main
+    from fem import params as fp
+
+    path = tmp_path / "p.json"
+    if kind == "binary":
+        path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xf0\x9f" + bytes(range(128, 256)))
+    else:
+        doc = json.loads(fp.DEFAULT_PATH.read_text())
+        doc["interface"]["bk_etta"] = 2.0
+        path.write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    assert main(["run", "matrix", "--solver", "fem", "--params", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and ("not UTF-8 text" in err if kind == "binary" else "interface.bk_etta" in err)
+    assert not out.exists()
+
+
+def test_a_binary_measured_file_is_named(tmp_path):
+    from cases.measured import load_measured
+    from cases.errors import MeasuredDataError
+
+    path = tmp_path / "lab.xlsx"
+    path.write_bytes(b"PK\x03\x04\x14\x00\x06\x00" + bytes(64))
+    with pytest.raises(MeasuredDataError, match=r"measured data '.*lab\.xlsx': not a text CSV"):
+        load_measured(path)
