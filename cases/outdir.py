@@ -1,7 +1,8 @@
 """One writer per output folder, and a run's outputs replaced as one.
 
 A run's outputs in its folder ``OUT`` are ``result.json`` and its VTK files
-(``*.vtu``, ``*.vtp``, ``*.pvd``). :func:`writer` makes every run that writes
+(``fem*.vtu``, ``dem_*.vtp`` and their ``.pvd``, :data:`OUTPUT_NAME`); other
+files in the folder are never touched. :func:`writer` makes every run that writes
 there go through three rules:
 
 * **One writer.** ``OUT/.dtrs.lock`` is held with ``fcntl.flock`` for the
@@ -46,8 +47,10 @@ LOCK_FILE = ".dtrs.lock"
 STAGING_DIR = ".dtrs-staging"
 JOURNAL_FILE = ".dtrs-commit.json"
 RESULT_FILE = "result.json"
-#: what a run writes besides result.json (the solvers' VTK frames and their .pvd index)
-OUTPUT_SUFFIXES = (".vtu", ".vtp", ".pvd")
+#: what a run writes besides result.json: the solvers' VTK frames and their .pvd index (fem/vtk.py writes
+#: fem_NNNN.vtu and fem.pvd, dem/vtk.py dem_TEST_{particles,bonds}[_NNNN].vtp and .pvd); only files so named
+#: are a run's old set, so other files a user keeps in the folder are never touched
+OUTPUT_NAME = re.compile(r"(fem|dem_[a-z_]+)(_\d+)?\.(vtu|vtp|pvd)")
 
 
 class OutputDirError(CasesError):
@@ -140,7 +143,7 @@ def is_incomplete(out_dir) -> bool:
 
 
 def _is_output(p: Path) -> bool:
-    return p.is_file() and (p.name == RESULT_FILE or p.suffix in OUTPUT_SUFFIXES)
+    return p.is_file() and (p.name == RESULT_FILE or OUTPUT_NAME.fullmatch(p.name) is not None)
 
 
 def _pvd_files(pvd: Path) -> set[str]:

@@ -150,7 +150,7 @@ def _consistent(out: Path) -> None:
     files = _state(out)
     tag = json.loads(files["result.json"])["extra"]["tag"]
     listed = outdir._pvd_files(out / "fem.pvd")
-    assert listed == {n for n in files if n.endswith(".vtu")}
+    assert listed == {n for n in files if n.endswith(".vtu") and outdir.OUTPUT_NAME.fullmatch(n)}
     assert all(files[n].startswith(tag) for n in listed)
 
 
@@ -158,6 +158,10 @@ def test_an_interrupted_force_leaves_the_old_set_or_a_marked_incomplete_one(tmp_
     """Before: an interrupted --force left the old result.json beside a .pvd of 2 of 22 frames and a mix
     of old and new .vtu files, and the next plain run reused that result and never repaired the VTK."""
     out = tmp_path / "case"
+    out.mkdir()
+    mine = {"notes.txt": "the user's", "my_mesh.vtu": "the user's"}   # not a run's: never touched
+    for name, text in mine.items():
+        (out / name).write_text(text)
     layout = get_layout("matrix")
     monkeypatch.setattr(runner, "solver_api", lambda s: _fake_api(22, tag="old"))
     runner.run_case(layout, "fem", out_dir=out, progress=False)
@@ -194,6 +198,7 @@ def test_an_interrupted_force_leaves_the_old_set_or_a_marked_incomplete_one(tmp_
     assert reused and rec.extra["tag"] == "new" and not outdir.is_incomplete(out)
     _consistent(out)
     assert not (out / outdir.STAGING_DIR).exists()
+    assert {n: _state(out)[n] for n in mine} == mine
 
 
 @pytest.mark.slow
