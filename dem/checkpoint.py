@@ -211,7 +211,8 @@ class Checkpoint:
         self._t_start = time.perf_counter()
 
     def _warn_old_pickles(self) -> None:
-        for old in sorted(self.path.parent.glob("*checkpoint*.pkl")):
+        old = self.path.with_suffix(".pkl")          # this run's checkpoint under its old name
+        if old.exists():
             warnings.warn(f"checkpoint {old}: a pickle from an older dtrs; not opened (loading a pickle can run "
                           f"code) and not used: the run starts afresh. Delete the file.", stacklevel=3)
 
