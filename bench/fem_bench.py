@@ -120,7 +120,8 @@ def bend_run(layout, params, res_name, solver):
     b = layout.specimen.thickness_mm
     return {"solver": res.model.linear.name, "reuse_factorization": res.model.reuse_factorization, "wall_s": wall,
             "load_average_before": load0,
-            "step_solves": res.solves, "factorizations_all": res.factorizations, "steps": n, "termination": res.termination,
+            "step_solves": res.solves, "factorizations_all": res.factorizations, "steps": n,
+            "termination": res.termination,
             "iterations": int(sum(s["iterations"] for s in res.steps)),
             "factorizations": int(sum(s["factorizations"] for s in res.steps)),
             "pcg_iterations": int(sum(s.get("pcg_iterations", 0) for s in res.steps)),

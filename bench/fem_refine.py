@@ -49,7 +49,7 @@ def run_one(case: str, level: str, params=None) -> dict:
     t0 = time.perf_counter()
     order = DebondOrder()
     res = run_bend(get_layout(case), p, sizes, on_step=order)
-    res.debond_order = order.events
+    res.debond_order, res.onset_index = order.events, order.onset_index
     rec = _run_bend_record(get_layout(case), p, res, base)
     rec.wall_s = time.perf_counter() - t0
     return rec.to_dict()

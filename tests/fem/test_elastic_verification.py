@@ -28,7 +28,8 @@ def _fem_elastic(layout, params):
     r = run_bend(layout, params, "coarse", elastic_travel_mm=0.15)
     f, g, d = (np.array(x) for x in (r.line_force_n_per_mm, r.gauge_mm, r.travel_mm))
     coh = r.model.coh_damage
-    return (f[-1] - f[1]) / (g[-1] - g[1]), (f[-1] - f[1]) / (d[-1] - d[1]), float(coh.max()) if coh is not None else 0.0
+    dmax = float(coh.max()) if coh is not None else 0.0
+    return (f[-1] - f[1]) / (g[-1] - g[1]), (f[-1] - f[1]) / (d[-1] - d[1]), dmax
 
 
 @pytest.mark.slow
