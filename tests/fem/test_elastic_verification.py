@@ -50,7 +50,7 @@ def test_segment_matrix_stiffness_ratio_matches_bonded_reference():
 def test_bonded_reference_matrix_bar_is_near_timoshenko():
     """The P2 reference of the matrix bar against beam theory: Timoshenko (point load, kappa 5/6) gives
     E h^3 / (L^3/4 + ...) per mm; the short bar (L/h = 4.2) with flat patches reads within +6 % of it
-    (the FEM's own elastic regression band, docs/fem.md)."""
+    (the FEM's own elastic regression band, docs/model-fem.md)."""
     p = load(None)[0]
     lay = get_layout("matrix")
     sp = lay.specimen
