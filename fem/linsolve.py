@@ -49,6 +49,7 @@ import ctypes
 import importlib
 import os
 import warnings
+import weakref
 
 import numpy as np
 import scipy.sparse as sp
@@ -284,11 +285,14 @@ class Solver:
         import pypardiso
 
         if not self._same_pattern(a):
+            self.release()
             rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
             upper = a.indices >= rows
             indptr = np.concatenate(([0], np.cumsum(np.bincount(rows[upper], minlength=a.shape[0])))).astype(np.int32)
             ps = pypardiso.PyPardisoSolver(mtype=2)
             self._analysis = (ps, upper, a.indices[upper].astype(np.int32), indptr)
+            # PARDISO keeps its factor in MKL's memory until phase -1: free it with this Solver
+            self._finalizer = weakref.finalize(self, _pardiso_free, ps)
             ps.set_phase(11)
             mat = sp.csr_matrix((a.data[upper], self._analysis[2], indptr), shape=a.shape)
             with solver_threads():
@@ -310,6 +314,14 @@ class Solver:
             return x.reshape(np.shape(rhs))
 
         return solve
+
+    def release(self) -> None:
+        """Free a PARDISO factor held in MKL's memory (a no-op for the other backends, whose factors
+        are Python objects)."""
+        fin = getattr(self, "_finalizer", None)
+        if fin is not None:
+            fin()
+            self._finalizer = None
 
     def _qdldl(self, a):
         """QDLDL on the upper triangle (CSC): the first call orders and analyses, later calls with the
@@ -339,6 +351,13 @@ class Solver:
             self.fallbacks += 1
             return superlu(a)
         return fac.solve
+
+
+def _pardiso_free(ps) -> None:
+    try:
+        ps.free_memory(everything=True)
+    except Exception:  # noqa: BLE001 -- at interpreter exit MKL may be gone already
+        pass
 
 
 def superlu(a: sp.csc_matrix):

@@ -45,8 +45,7 @@ def test_backends_solve_an_spd_system(name):
     x = s.factorize(a)(b)
     np.testing.assert_allclose(a @ x, b, rtol=1e-10, atol=1e-10)
     # the same pattern with other values: the backends that keep their analysis refactorise numerically
-    a2 = (a + sp.diags(np.linspace(1.0, 9.0, a.shape[0]))).tocsc()
-    a2.data[: a2.nnz // 3] *= 1.0  # same pattern, new diagonal
+    a2 = (a + sp.diags(np.linspace(1.0, 9.0, a.shape[0]))).tocsc()  # the same pattern, a new diagonal
     x2 = s.factorize(a2)(b)
     np.testing.assert_allclose(a2 @ x2, b, rtol=1e-10, atol=1e-10)
     assert s.fallbacks == 0
