@@ -41,8 +41,12 @@ PAPER_SERIES = ("concentration", "size", "mix", "distribution", "rows", "random"
 TABLE5_CASE = "verify-30-40-c50"
 #: layout kinds whose grain positions are drawn from a seed
 RANDOM_KINDS = ("random", "mix")
-#: solvers whose runs differ by their own seed (the DEM's packing); the FEM runs once
-STOCHASTIC = ("dem",)
+def seeded(solver: str) -> bool:
+    """Whether a solver's runs differ by its own seed (the DEM's packing: its api's SEEDED); such a solver
+    runs every packing, the others once. Names that are no solver (the paper's printed values) are not."""
+    from .solvers import SOLVERS, solver_api
+
+    return solver in SOLVERS and bool(solver_api(solver).SEEDED)
 #: the random series: the paper's six realisations (Fig. A1)
 RANDOM_SERIES_SEEDS = 6
 
@@ -194,7 +198,7 @@ def jobs_of(plan: Plan, solvers: tuple[str, ...]) -> list[tuple[str, str, int]]:
     out = []
     for m in rank:
         for solver in solvers:
-            for seed in (range(plan.packings) if solver in STOCHASTIC else (0,)):
+            for seed in (range(plan.packings) if seeded(solver) else (0,)):
                 out.append((solver, m, seed))
     out.sort(key=lambda j: (min(j[2], 1), rank[j[1]], j[2], solvers.index(j[0])))
     return out
@@ -373,13 +377,13 @@ def aggregate(plan: Plan, solvers: tuple[str, ...], items: list[RunItem], resolu
             folders[(it.solver, it.member, it.seed)] = it.folder
     failed = {(it.solver, it.member, it.seed): it.error or "not run" for it in items
               if it.status in ("failed", "missing")}
-    seeds_of = {s: list(range(plan.packings)) if s in STOCHASTIC else [0] for s in solvers}
+    seeds_of = {s: list(range(plan.packings)) if seeded(s) else [0] for s in solvers}
 
     matrix = {}
     sigma0 = {}
     for s in solvers:
         vals = [records[(s, "matrix", sd)].trs_mpa for sd in seeds_of[s] if (s, "matrix", sd) in records]
-        matrix[s] = interval(vals, "packings", deterministic=s not in STOCHASTIC)
+        matrix[s] = interval(vals, "packings", deterministic=not seeded(s))
         sigma0[s] = matrix[s].mean if matrix[s] else None
 
     by_hash = {}
@@ -410,7 +414,7 @@ def aggregate(plan: Plan, solvers: tuple[str, ...], items: list[RunItem], resolu
                                    "d_trs_pct": float(np.mean(dts)) if dts else None,
                                    "d_trs_per_packing": dts})
             # a random case is never a point: its layouts are a sample of its recipe, even with one finished
-            det = s not in STOCHASTIC and not it.random
+            det = not seeded(s) and not it.random
             layout_means = [p["d_trs_pct"] for p in per_layout if p["d_trs_pct"] is not None]
             if len(it.members) > 1:
                 d_int = interval(layout_means, "layouts", deterministic=det)

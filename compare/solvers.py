@@ -33,6 +33,11 @@ class SolverApi(Protocol):
     def params_hash(self, params, resolution: str) -> str:
         """The hash a record made with these parameters carries (for resuming finished runs)."""
 
+    def code_hash(self, test: str) -> str:
+        """The hash of the solver's sources that decide a ``test`` run's numbers (the result store's key,
+        compare/store.py). A solver may also offer ``run_key(layout, test, resolution, seed, params)``, its own
+        key of a run; the store then files the run under it (the DEM: its calibration cache's key)."""
+
     def default_seeds(self, check: str, resolution: str) -> tuple[int, ...]:
         """The seeds the check ``"compare"`` (the bend cross-check) or ``"grit"`` runs at ``resolution``."""
 

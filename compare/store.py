@@ -8,9 +8,10 @@ A run's key is the content of its inputs and of the code that turns them into nu
 For the DEM the key is :func:`dem.api.run_cache_key` itself (the key of the DEM's calibration cache), so the
 two share one resume rule; for the FEM the same fields with the FEM's parameter hash and the hash of the
 ``fem`` package's sources. Each run lives in its own folder ``ROOT/SOLVER/TEST-KEY/``: ``key.json`` (the
-key's fields, written first), the solver's VTK files and checkpoint, and ``result.json`` written last and
-atomically (:func:`cases.atomic_write_text`), so a folder with ``result.json`` is a finished run and a run
-killed midway leaves at most its checkpoint, which the same run picks up.
+key's fields), the solver's VTK files and ``result.json``, written through :func:`cases.outdir.writer`: one
+process per entry (a lock), the run staged in the entry's staging folder and committed as one set, so a folder
+with ``result.json`` and no commit journal is a finished run, and a run killed midway leaves only its staging
+folder (with the DEM's checkpoint, which the same run picks up).
 
 Where the store lives: ``$DTRS_STORE`` when set (a folder the user names, e.g. a cache shared between
 output trees), else ``OUT/store`` under the command's ``--out`` tree. Nothing is written anywhere else.
@@ -28,7 +29,7 @@ import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from cases import CasesError, Layout, ResultRecord, atomic_write_text, get_layout
+from cases import CasesError, Layout, ResultRecord, atomic_write_text, get_layout, outdir
 from cases.result import RESOLUTIONS, SOLVERS, TESTS
 
 ENV_VAR = "DTRS_STORE"
@@ -134,7 +135,7 @@ class Store:
     def get(self, key: RunKey) -> ResultRecord | None:
         """The finished record of ``key``, or None."""
         path = self.entry_dir(key) / RESULT_FILE
-        if not path.is_file():
+        if not path.is_file() or outdir.is_incomplete(path.parent):
             return None
         try:
             rec = ResultRecord.load(path)
@@ -158,13 +159,20 @@ class Store:
             rec = self.get(key)
             if rec is not None:
                 return rec, True, folder
-        folder.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(folder / KEY_FILE, json.dumps(asdict(key), indent=1))
-        # the solver writes result.json itself (atomically) at the end of the run; VTK and checkpoint beside it
-        rec = _solver_api(solver).run(layout, test=test, resolution=resolution, seed=seed, params=params,
-                                      out_dir=folder, progress=progress, vtk=vtk)
-        rec.versions = {**rec.versions, "code_hash": key.code_hash}
-        rec.save(folder / RESULT_FILE)
+        # one writer per entry, the run staged and committed as one set (cases.outdir): a second process
+        # asking for the same run is refused while this one computes, and a kill leaves no half entry
+        with outdir.writer(folder, what="store entry") as out:
+            if not force:
+                rec = self.get(key)     # finished by another process while this one waited for the lock
+                if rec is not None:
+                    return rec, True, folder
+            atomic_write_text(folder / KEY_FILE, json.dumps(asdict(key), indent=1))
+            staging = out.begin()
+            rec = _solver_api(solver).run(layout, test=test, resolution=resolution, seed=seed, params=params,
+                                          out_dir=staging, progress=progress, vtk=vtk)
+            rec.versions = {**rec.versions, "code_hash": key.code_hash}
+            rec.save(staging / RESULT_FILE)
+            out.commit()
         return rec, False, folder
 
     # ------------------------------------------------------------ listing and clean-up

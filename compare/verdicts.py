@@ -40,7 +40,7 @@ from itertools import combinations
 import numpy as np
 from scipy import stats
 
-from .series import PAPER_SERIES, STOCHASTIC, interval, layout_of
+from .series import PAPER_SERIES, interval, layout_of, seeded
 
 #: the smallest D_TRS difference the paper reads as an effect: D1 against D2, 5.1 percentage points
 #: (Sec. 4.3: "The 5.1% difference in D_TRS of distributions D1 and D2 is caused by the spatial difference");
@@ -86,7 +86,7 @@ class CaseData:
     def interval(self, solver: str):
         # the paper's numbers are one PFC2D run each (a DEM: its packing spread is not printed), so they are
         # not points
-        deterministic = solver not in STOCHASTIC and solver != PAPER and len(self.layouts) <= 1
+        deterministic = not seeded(solver) and solver != PAPER and len(self.layouts) <= 1
         basis = "layouts" if len(self.groups.get(solver, [])) > 1 else "packings"
         return interval(self.values(solver), basis, deterministic=deterministic)
 
@@ -244,7 +244,7 @@ def scatter_verdict(claim: int, case: CaseData, solver: str) -> Verdict:
     nums.update(std_over_layouts=float(np.std(means, ddof=1)), range=[min(means), max(means)])
     how = (f"std {nums['std_over_layouts']:.1f} %, range {min(means):.1f} to {max(means):.1f} % "
            f"over {len(means)} layouts")
-    if solver not in STOCHASTIC:
+    if not seeded(solver):
         if np.ptp(means) > 0:
             return Verdict(claim, solver, "supported", f"layouts differ (deterministic runs): {how}", nums)
         return Verdict(claim, solver, "contradicted", f"every layout gives the same D_TRS: {how}", nums)

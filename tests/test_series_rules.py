@@ -299,3 +299,33 @@ def test_help_of_the_series_commands(capsys, argv):
     with pytest.raises(SystemExit) as info:
         main(argv)
     assert info.value.code == 0 and "usage: dtrs" in capsys.readouterr().out
+
+
+def test_store_run_commits_one_set_and_reuses_it(tmp_path, monkeypatch):
+    """Store.run through a pretend solver: the run writes into the entry's staging folder, the entry gets
+    result.json on commit, and the second call reuses it without running."""
+    import types
+
+    import compare.store as st
+    from cases import ResultRecord
+
+    calls = []
+
+    def run(layout, test, resolution, seed, params, out_dir, progress, vtk):
+        calls.append(out_dir)
+        assert out_dir.name == ".dtrs-staging"
+        rec = ResultRecord(test=test, solver="fem", case=layout.label, resolution=resolution,
+                           layout_hash=layout.content_hash(), thickness_mm=12.0, trs_mpa=990.0, seed=seed)
+        rec.save(out_dir / "result.json")
+        return rec
+
+    fake = types.SimpleNamespace(run=run, params_hash=lambda p, r: "p", code_hash=lambda t: "c" * 16, SEEDED=False)
+    monkeypatch.setattr(st, "_solver_api", lambda s: fake)
+    store = st.Store(tmp_path)
+    rec, reused, folder = store.run("matrix", "fem")
+    assert not reused and rec.trs_mpa == 990.0 and len(calls) == 1
+    assert (folder / "result.json").is_file() and (folder / "key.json").is_file()
+    assert not (folder / ".dtrs-staging").exists()
+    assert ResultRecord.load(folder / "result.json").versions["code_hash"] == "c" * 16
+    again, reused, _ = store.run("matrix", "fem")
+    assert reused and again.trs_mpa == 990.0 and len(calls) == 1
