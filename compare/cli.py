@@ -205,7 +205,8 @@ def cmd_compare_series(args, solvers, packings) -> int:
     agr = json.loads(paths["agreement"].read_text())
     if args.results_md:
         command = ("PYTHONPATH=$PWD python -m compare.cli compare " + " ".join(args.case)
-                   + f" --resolution {args.resolution} --layout-seeds {layout_seeds} --packings {packings}"
+                   + f" --resolution {args.resolution} --layout-seeds {layout_seeds}"
+                   + (f" --packings {packings}" if "dem" in solvers else "")
                    + "".join(f" --solver {s}" for s in (args.solver or ())) + f" --out {args.out}"
                    + f" --results-md {args.results_md}")
         write_results_md(agr, {k: v for k, v in paths.items() if k not in ("agreement", "md", "html")},

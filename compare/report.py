@@ -365,9 +365,10 @@ def _md_tables(agr: dict) -> list[str]:
 def report_md(agr: dict, figs: dict[str, Path], base: Path) -> str:
     r = agr["runs"]
     lines = [f"# D_TRS series cross-check ({agr['resolution']})", "",
-             f"Solvers {', '.join(agr['solvers'])}; {agr['layout_seeds']} layout seeds per random case; the DEM on "
-             f"{agr['packings']} packings. Runs: {r['done']} computed, {r['reused']} reused from the store, "
-             f"{r['failed']} failed.", "",
+             f"Solvers {', '.join(agr['solvers'])}; {agr['layout_seeds']} layout seeds per random case"
+             + (f"; the DEM on {agr['packings']} packings" if "dem" in agr["solvers"] else "")
+             + f". Runs: {r['done']} computed, {r['reused']} reused from the store, {r['failed']} failed, "
+             f"{r.get('missing', 0)} not run (not in the store).", "",
              f"D_TRS: {agr['dtrs_definition']}. L_total: {agr['l_total_definition']}. Verdict rules: "
              f"compare/verdicts.py (effect margin {agr['effect_margin_pct']} %).", ""]
     lines += _md_tables(agr)
@@ -470,7 +471,8 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
              "", "Made by the solvers' code of hash " + ", ".join(f"{s} `{h}`" for s, h in agr["code_hash"].items())
              + " (compare.store.code_hash; a change of the solver's sources changes it and the command recomputes).",
              "", f"Resolution {agr['resolution']}; solvers {', '.join(agr['solvers'])}; {agr['layout_seeds']} layout "
-             f"seeds per random case; DEM packings {agr['packings']}. {r['done'] + r['reused']} runs finished, "
+             f"seeds per random case" + (f"; DEM packings {agr['packings']}" if "dem" in agr["solvers"] else "")
+             + f". {r['done'] + r['reused']} runs finished, "
              f"{r['failed']} failed, {r.get('missing', 0)} not run. Cases with a D_TRS: "
              + ", ".join(f"{s} {n} of {len(agr['cases'])}" for s, n in ran.items()) + ".", ""]
     lines += ["## Not run yet", ""]
