@@ -198,13 +198,22 @@ def cmd_compare_series(args, solvers, packings) -> int:
 
     layout_seeds = 3 if args.layout_seeds is None else args.layout_seeds
     expand(args.case, layout_seeds=layout_seeds, packings=packings)   # bad names fail here, before any run
+    params = {}
+    for item in args.params or ():
+        name, eq, path = item.partition("=")
+        if not eq or name not in solvers or not path:
+            raise ValueError(f"--params {item!r}: allowed SOLVER=FILE with SOLVER one of {list(solvers)}")
+        if not os.path.isfile(path):
+            raise ValueError(f"--params {item!r}: no such file {path!r}")
+        params[name] = path
     res = run_series(args.case, solvers=solvers, resolution=args.resolution, out=args.out,
                      layout_seeds=layout_seeds, packings=packings, workers=args.workers, scheduler=args.scheduler,
-                     force=args.force, progress=not args.quiet, compute=not args.stored_only)
+                     force=args.force, progress=not args.quiet, compute=not args.stored_only, params=params)
     paths = write_report(res, args.out)
     agr = json.loads(paths["agreement"].read_text())
     if args.results_md:
         command = ("PYTHONPATH=$PWD python -m compare.cli compare " + " ".join(args.case)
+                   + "".join(f" --params {s}={p}" for s, p in params.items())
                    + f" --resolution {args.resolution} --layout-seeds {layout_seeds}"
                    + (f" --packings {packings}" if "dem" in solvers else "")
                    + "".join(f" --solver {s}" for s in (args.solver or ())) + f" --out {args.out}"
@@ -231,9 +240,9 @@ def cmd_compare(args) -> int:
         args.case = ["verify-30-40-c50"]
     if _is_series_request(args):
         return cmd_compare_series(args, solvers, packings)
-    if args.results_md or args.scheduler or args.force or args.stored_only:
-        raise ValueError("--results-md / --scheduler / --force / --stored-only: series options (a series name, "
-                         "'paper', several cases or --layout-seeds); the one-case cross-check does not take them")
+    if args.results_md or args.scheduler or args.force or args.stored_only or args.params:
+        raise ValueError("--results-md / --scheduler / --force / --stored-only / --params: series options (a series "
+                         "name, 'paper', several cases or --layout-seeds); the one-case cross-check does not take them")
     args.case = args.case[0]
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
                    workers=args.workers, progress=not args.quiet, **options)
@@ -430,6 +439,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--force", action="store_true", help="series: recompute runs the store already holds")
     p_cmp.add_argument("--results-md", metavar="FILE",
                        help="series: also write FILE (docs/results.md) from the report")
+    p_cmp.add_argument("--params", action="append", metavar="SOLVER=FILE",
+                       help="series: a solver's parameter file instead of its shipped one (repeatable), e.g. "
+                            "fem=l0125.json to vary the FEM's nonlocal length; the store keys runs on its content")
     p_cmp.add_argument("--stored-only", action="store_true",
                        help="series: run nothing; report from the runs the store holds and list the rest as not run")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",

@@ -281,6 +281,8 @@ def test_report_of_constructed_records(tmp_path):
     (["compare", "rows", "--packings", "0"], "--packings = 0"),
     (["compare", "dist-D1", "--results-md", "x.md"], "series options"),
     (["compare", "rows", "grit-h230"], "grit-shear case"),
+    (["compare", "size", "--solver", "fem", "--params", "fem=/no/such.json"], "no such file"),
+    (["compare", "size", "--solver", "fem", "--params", "dem=x.json"], "allowed SOLVER=FILE"),
 ])
 def test_series_compare_refuses_bad_input_before_any_run(capsys, tmp_path, argv, fragment):
     from compare.cli import main
