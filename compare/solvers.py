@@ -34,7 +34,9 @@ class SolverApi(Protocol):
         """The hash a record made with these parameters carries (for resuming finished runs)."""
 
     def code_hash(self, test: str) -> str:
-        """Hash of the solver's sources that decide a ``test`` run's numbers (compare.store keys on it)."""
+        """The hash of the solver's sources that decide a ``test`` run's numbers (the result store's key,
+        compare/store.py). A solver may also offer ``run_key(layout, test, resolution, seed, params)``, its own
+        key of a run; the store then files the run under it (the DEM: its calibration cache's key)."""
 
     def shipped_params(self) -> dict:
         """The solver's shipped (calibrated) parameter document."""

@@ -8,9 +8,10 @@ A run's key is the content of its inputs and of the code that turns them into nu
 For the DEM the key is :func:`dem.api.run_cache_key` itself (the key of the DEM's calibration cache), so the
 two share one resume rule; for the FEM the same fields with the FEM's parameter hash and the hash of the
 ``fem`` package's sources. Each run lives in its own folder ``ROOT/SOLVER/TEST-KEY/``: ``key.json`` (the
-key's fields, written first), the solver's VTK files and checkpoint, and ``result.json`` written last and
-atomically (:func:`cases.atomic_write_text`), so a folder with ``result.json`` is a finished run and a run
-killed midway leaves at most its checkpoint, which the same run picks up.
+key's fields), the solver's VTK files and ``result.json``, written through :func:`cases.outdir.writer`: one
+process per entry (a lock), the run staged in the entry's staging folder and committed as one set, so a folder
+with ``result.json`` and no commit journal is a finished run, and a run killed midway leaves only its staging
+folder (with the DEM's checkpoint, which the same run picks up).
 
 Where the store lives: ``$DTRS_STORE`` when set (a folder the user names, e.g. a cache shared between
 output trees), else ``OUT/store`` under the command's ``--out`` tree. Nothing is written anywhere else.
@@ -158,15 +159,15 @@ class Store:
             rec = self.get(key)
             if rec is not None:
                 return rec, True, folder
-        # one writer per entry, outputs staged and committed as one (cases.outdir): a second run of the same key
-        # is refused, a killed --force leaves the old complete set or one marked incomplete
+        # one writer per entry, the run staged and committed as one set (cases.outdir): a second process
+        # asking for the same run is refused while this one computes, and a kill leaves no half entry
         with outdir.writer(folder, what="store entry") as out:
             if not force:
-                rec = self.get(key)
+                rec = self.get(key)     # finished by another process while this one waited for the lock
                 if rec is not None:
                     return rec, True, folder
             atomic_write_text(folder / KEY_FILE, json.dumps(asdict(key), indent=1))
-            staging = out.begin()       # the solver's VTK and checkpoint go here until the run is complete
+            staging = out.begin()
             rec = _solver_api(solver).run(layout, test=test, resolution=resolution, seed=seed, params=params,
                                           out_dir=staging, progress=progress, vtk=vtk)
             rec.versions = {**rec.versions, "code_hash": key.code_hash}
