@@ -121,17 +121,18 @@ def matrix(specimen: Specimen | None = None, **layout_kw) -> Layout:
 
 # --------------------------------------------------------------------- uniform
 def _staggered_centres(count: int, n_rows: int, specimen: Specimen) -> np.ndarray:
-    per_row = [count // n_rows + (1 if r < count % n_rows else 0) for r in range(n_rows)]
-    dy = specimen.height_mm / n_rows
-    pts = []
-    for r, m in enumerate(per_row):
-        if m == 0:
-            continue
-        px = specimen.length_mm / m
-        shift = -0.25 if r % 2 == 0 else 0.25
-        x = (np.arange(m) + 0.5 + shift) * px
-        pts.append(np.column_stack((x, np.full(m, (r + 0.5) * dy))))
-    return np.vstack(pts)
+    """Row r holds count // n_rows grains (the first count % n_rows rows one more) at pitch L / m, shifted
+    by -1/4 or +1/4 pitch on alternate rows; rows at (r + 1/2) h / n_rows. Row-major order, as arrays (a
+    Python loop over rows made 1000 grains of 10 um take seconds over the ~600 row counts tried)."""
+    rows = np.arange(n_rows)
+    per_row = count // n_rows + (rows < count % n_rows)
+    r = np.repeat(rows, per_row)
+    m = per_row[r]
+    i = np.arange(count) - np.repeat(np.cumsum(per_row) - per_row, per_row)
+    shift = np.where(r % 2 == 0, -0.25, 0.25)
+    x = (i + 0.5 + shift) * (specimen.length_mm / m)
+    y = (r + 0.5) * (specimen.height_mm / n_rows)
+    return np.column_stack((x, y))
 
 
 def uniform(
@@ -472,6 +473,15 @@ def grit(h_um: float, size_um: float = 550.0, angle_deg: float = 0.0, **layout_k
                           f"{top_um + bottom_um:.1f} um at angle_deg = {angle_deg:g}")
     spec = Specimen(thickness_mm=size_um * 1e-3, **GRIT_BLOCK)
     y = spec.height_mm + (h_um - top_um) * 1e-3
+    # the embedded part must sit inside the block, clear of its sides and bottom: a grain wider than the block
+    # or buried deeper than it is no single-grit test (the property test found size_um=5999 accepted)
+    lo = probe.vertices_mm() + np.array([spec.midspan_x_mm, y])
+    if lo[:, 1].min() < DEFAULT_SURFACE_GAP_MM or lo[:, 0].min() < DEFAULT_SURFACE_GAP_MM \
+            or lo[:, 0].max() > spec.length_mm - DEFAULT_SURFACE_GAP_MM:
+        raise LayoutError(f"grit: size_um = {size_um:g} with h_um = {h_um:g}: the grain reaches "
+                          f"{(spec.height_mm - lo[:, 1].min()) * 1e3:.0f} um deep and {np.ptp(lo[:, 0]) * 1e3:.0f} um "
+                          f"wide; allowed inside the {spec.length_mm:g} x {spec.height_mm:g} mm block, "
+                          f"{DEFAULT_SURFACE_GAP_MM:g} mm from its sides and bottom")
     g = Grain(spec.midspan_x_mm, y, size_um, angle_deg)
     return Layout(spec, (g,), allow_surface_cut=True, **layout_kw)
 
