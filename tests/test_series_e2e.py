@@ -57,11 +57,12 @@ def test_a_killed_series_reruns_only_what_had_not_finished(killed_and_rerun):
     for p, (mtime, data) in before.items():
         assert p.stat().st_mtime_ns == mtime and p.read_bytes() == data   # the finished run is untouched
     agr = json.loads((out / "agreement.json").read_text())
-    assert agr["runs"] == {"done": 2, "reused": 1, "failed": 0}
+    assert agr["runs"] == {"done": 2, "reused": 1, "failed": 0, "missing": 0}
     assert len(_finished(out / "store")) == 3
     # a second rerun computes nothing
     assert main(ARGS + ["--out", str(out), "--json"]) == 0
-    assert json.loads((out / "agreement.json").read_text())["runs"] == {"done": 0, "reused": 3, "failed": 0}
+    again = json.loads((out / "agreement.json").read_text())["runs"]
+    assert again == {"done": 0, "reused": 3, "failed": 0, "missing": 0}
 
 
 @pytest.mark.slow
