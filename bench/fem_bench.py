@@ -83,7 +83,7 @@ def solver_table(kff, rhs, amg: bool = False):
             warnings.simplefilter("ignore")
             an = analyze(kff, mode="supernodal")
             # without the cap: CHOLMOD's compiled-in num_threads(4) OpenMP regions and the OpenBLAS's own
-            # thread count (docs/fem.md, Speed)
+            # thread count (docs/speed.md)
             t_free, fac_free = best_of(lambda: an.cholesky(kff))
         rows["cholmod"]["factor_s_uncapped_threads"] = t_free
         rows["cholmod"]["factor_nnz"] = int(fac_free.L().nnz)
@@ -120,7 +120,8 @@ def bend_run(layout, params, res_name, solver):
     b = layout.specimen.thickness_mm
     return {"solver": res.model.linear.name, "reuse_factorization": res.model.reuse_factorization, "wall_s": wall,
             "load_average_before": load0,
-            "step_solves": res.solves, "factorizations_all": res.factorizations, "steps": n, "termination": res.termination,
+            "step_solves": res.solves, "factorizations_all": res.factorizations, "steps": n,
+            "termination": res.termination,
             "iterations": int(sum(s["iterations"] for s in res.steps)),
             "factorizations": int(sum(s["factorizations"] for s in res.steps)),
             "pcg_iterations": int(sum(s.get("pcg_iterations", 0) for s in res.steps)),

@@ -90,7 +90,13 @@ def cmd_cases_show(args) -> int:
 
 # ---------------------------------------------------------------- measured
 def cmd_measured(args) -> int:
-    rows = load_measured(args.file) if args.file else paper_lab()
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:     # a second mean of one case: said, not fatal
+        warnings.simplefilter("always")
+        rows = load_measured(args.file) if args.file else paper_lab()
+    for w in caught:
+        print(f"dtrs: warning: {w.message}", file=sys.stderr)
     if args.json:
         print(json.dumps([dict(case=r.case, quantity=r.quantity, value=r.value, std=r.std, n=r.n, note=r.note)
                           for r in rows], indent=1))
@@ -98,7 +104,8 @@ def cmd_measured(args) -> int:
     print(f"{'case':28s} {'quantity':22s} {'value':>9s} {'std':>7s} {'n':>4s}  note")
     for r in rows:
         print(f"{r.case:28s} {r.quantity:22s} {r.value:9.4g} {_fmt(r.std, '.3g'):>7s} {_fmt(r.n, 'd'):>4s}  {r.note}")
-    print(f"\n{len(rows)} rows, all valid ({args.file or 'the paper lab data shipped with dtrs'})")
+    print(f"\n{len(rows)} rows, all valid ({args.file or 'the paper lab data shipped with dtrs'})"
+          + (f"; {len(caught)} warning(s) on stderr" if caught else ""))
     return 0
 
 
@@ -198,14 +205,28 @@ def cmd_compare_series(args, solvers, packings) -> int:
 
     layout_seeds = 3 if args.layout_seeds is None else args.layout_seeds
     expand(args.case, layout_seeds=layout_seeds, packings=packings)   # bad names fail here, before any run
+    params = {}
+    for item in args.params or ():
+        name, eq, path = item.partition("=")
+        if not eq or name not in solvers or not path:
+            raise ValueError(f"--params {item!r}: allowed SOLVER=FILE with SOLVER one of {list(solvers)}")
+        if not os.path.isfile(path):
+            raise ValueError(f"--params {item!r}: no such file {path!r}")
+        params[name] = path
     res = run_series(args.case, solvers=solvers, resolution=args.resolution, out=args.out,
                      layout_seeds=layout_seeds, packings=packings, workers=args.workers, scheduler=args.scheduler,
-                     force=args.force, progress=not args.quiet)
+                     force=args.force, progress=not args.quiet, compute=not args.stored_only, params=params)
     paths = write_report(res, args.out)
     agr = json.loads(paths["agreement"].read_text())
     if args.results_md:
+        command = ("PYTHONPATH=$PWD python -m compare.cli compare " + " ".join(args.case)
+                   + "".join(f" --params {s}={p}" for s, p in params.items())
+                   + f" --resolution {args.resolution} --layout-seeds {layout_seeds}"
+                   + (f" --packings {packings}" if "dem" in solvers else "")
+                   + "".join(f" --solver {s}" for s in (args.solver or ())) + f" --out {args.out}"
+                   + f" --results-md {args.results_md}")
         write_results_md(agr, {k: v for k, v in paths.items() if k not in ("agreement", "md", "html")},
-                         args.results_md, args.out)
+                         args.results_md, args.out, command=command)
     if args.json:
         print(json.dumps(agr, indent=1))
     else:
@@ -226,9 +247,9 @@ def cmd_compare(args) -> int:
         args.case = ["verify-30-40-c50"]
     if _is_series_request(args):
         return cmd_compare_series(args, solvers, packings)
-    if args.results_md or args.scheduler or args.force:
-        raise ValueError("--results-md / --scheduler / --force: series options (a series name, 'paper', several "
-                         "cases or --layout-seeds); the one-case cross-check does not take them")
+    if args.results_md or args.scheduler or args.force or args.stored_only or args.params:
+        raise ValueError("--results-md / --scheduler / --force / --stored-only / --params: series options (a series "
+                         "name, 'paper', several cases or --layout-seeds); the one-case cross-check does not take them")
     args.case = args.case[0]
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
                    workers=args.workers, progress=not args.quiet, **options)
@@ -297,7 +318,8 @@ def cmd_calibrate(args) -> int:
     from .solvers import solver_api
 
     extra = _solver_options("calibrate", args, [args.solver])
-    report = solver_api(args.solver).calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
+    report = solver_api(args.solver).calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet,
+                                               **extra)
     if args.json:
         print(json.dumps(report, indent=1, default=str))
     else:
@@ -332,7 +354,12 @@ def _out_folder(args) -> None:
     check_out_dir(args.out)
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: commands that need no solver: their parser skips the solvers' own options, so that they start without
+#: importing numba, scikit-fem and the solvers (about 0.8 s of CPU) and answer bad input in well under a second
+SOLVERLESS_COMMANDS = ("cases", "measured")
+
+
+def build_parser(solver_options: bool = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dtrs",
         description="Cross-check DEM and FEM models of metal-matrix diamond segments in three-point bending "
@@ -380,7 +407,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--no-vtk", action="store_true", help="skip the VTK files")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
     p_run.add_argument("--json", action="store_true", help="print the result record as JSON")
-    _add_solver_options("run", p_run)
+    if solver_options:
+        _add_solver_options("run", p_run)
     p_run.set_defaults(func=cmd_run)
 
     p_sweep = sub.add_parser("sweep", help="run many cases on dask.distributed (resumable)",
@@ -423,12 +451,19 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--scheduler", metavar="ADDRESS", help="series: the dask scheduler to run on instead of a "
                                                              "local cluster of --workers processes")
     p_cmp.add_argument("--force", action="store_true", help="series: recompute runs the store already holds")
-    p_cmp.add_argument("--results-md", metavar="FILE", help="series: also write FILE (docs/results.md) from the report")
+    p_cmp.add_argument("--results-md", metavar="FILE",
+                       help="series: also write FILE (docs/results.md) from the report")
+    p_cmp.add_argument("--params", action="append", metavar="SOLVER=FILE",
+                       help="series: a solver's parameter file instead of its shipped one (repeatable), e.g. "
+                            "fem=l0125.json to vary the FEM's nonlocal length; the store keys runs on its content")
+    p_cmp.add_argument("--stored-only", action="store_true",
+                       help="series: run nothing; report from the runs the store holds and list the rest as not run")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
     p_cmp.add_argument("--quiet", action="store_true")
     p_cmp.add_argument("--json", action="store_true")
-    _add_solver_options("compare", p_cmp)
+    if solver_options:
+        _add_solver_options("compare", p_cmp)
     p_cmp.set_defaults(func=cmd_compare)
 
     p_grit = sub.add_parser("grit", help="grit-shear check of both solvers over grain orientation (Table 3)",
@@ -471,7 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="levels to calibrate (repeatable; default coarse); a DEM file's other levels are kept")
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
-    _add_solver_options("calibrate", p_cal)
+    if solver_options:
+        _add_solver_options("calibrate", p_cal)
     p_cal.set_defaults(func=cmd_calibrate)
 
     from compare.diagnose.command import add_parser as add_diagnose_parser
@@ -481,7 +517,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(solver_options=False) if argv and argv[0] in SOLVERLESS_COMMANDS else build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "seed", None) is None and args.command == "sweep":
         args.seed = [0]

@@ -121,6 +121,10 @@ def _fake_api(frames: int, stop_after_frame: int | None = None, tag: str = "new"
             return "p"
 
         @staticmethod
+        def code_hash(test):
+            return "c"
+
+        @staticmethod
         def run(layout, test, resolution, seed, params, out_dir, progress, vtk):
             d = Path(out_dir)
             names = []
@@ -146,7 +150,7 @@ def _consistent(out: Path) -> None:
     files = _state(out)
     tag = json.loads(files["result.json"])["extra"]["tag"]
     listed = outdir._pvd_files(out / "fem.pvd")
-    assert listed == {n for n in files if n.endswith(".vtu")}
+    assert listed == {n for n in files if n.endswith(".vtu") and outdir.OUTPUT_NAME.fullmatch(n)}
     assert all(files[n].startswith(tag) for n in listed)
 
 
@@ -154,6 +158,10 @@ def test_an_interrupted_force_leaves_the_old_set_or_a_marked_incomplete_one(tmp_
     """Before: an interrupted --force left the old result.json beside a .pvd of 2 of 22 frames and a mix
     of old and new .vtu files, and the next plain run reused that result and never repaired the VTK."""
     out = tmp_path / "case"
+    out.mkdir()
+    mine = {"notes.txt": "the user's", "my_mesh.vtu": "the user's"}   # not a run's: never touched
+    for name, text in mine.items():
+        (out / name).write_text(text)
     layout = get_layout("matrix")
     monkeypatch.setattr(runner, "solver_api", lambda s: _fake_api(22, tag="old"))
     runner.run_case(layout, "fem", out_dir=out, progress=False)
@@ -190,6 +198,7 @@ def test_an_interrupted_force_leaves_the_old_set_or_a_marked_incomplete_one(tmp_
     assert reused and rec.extra["tag"] == "new" and not outdir.is_incomplete(out)
     _consistent(out)
     assert not (out / outdir.STAGING_DIR).exists()
+    assert {n: _state(out)[n] for n in mine} == mine
 
 
 @pytest.mark.slow
@@ -267,3 +276,81 @@ def test_dask_scratch_goes_inside_the_out_tree(tmp_path):
     (item,) = sweep(["matrix"], ["fem"], tmp_path, run=fake_run, progress=False, processes=False)
     scratch = Path(item.error.removeprefix("RuntimeError: "))
     assert scratch.resolve().is_relative_to((tmp_path / ".dask-scratch").resolve()), item.error
+
+
+def test_a_killed_dem_run_goes_on_from_its_staged_checkpoint(tmp_path, monkeypatch):
+    """Through the runner the DEM writes into the staging folder: killed, the out folder holds nothing of the
+    run, its checkpoint waits in OUT/.dtrs-staging, and the same call goes on from it and commits a set whose
+    .pvd lists exactly the frames in the folder."""
+    from dem.engine import Simulation
+
+    class Killed(Exception):
+        pass
+
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "0")
+    real, calls = Simulation.run_steps, {"n": 0}
+
+    def killed_at_10(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 10:
+            raise Killed
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Simulation, "run_steps", killed_at_10)
+    out = tmp_path / "grit"
+    with pytest.raises(Killed):
+        runner.run_case("grit-h230", "dem", test="grit_shear", out_dir=out, progress=False)
+    assert _state(out) == {} and (out / outdir.STAGING_DIR / "checkpoint_grit_shear.npz").is_file()
+    monkeypatch.setattr(Simulation, "run_steps", real)
+    monkeypatch.setenv("DTRS_CHECKPOINT_S", "1e9")          # the rerun writes no checkpoint of its own
+    rec, reused = runner.run_case("grit-h230", "dem", test="grit_shear", out_dir=out, progress=False)
+    assert not reused and rec.extra["checkpoint"]["resumed_from_step"] is not None
+    files = _state(out)
+    assert set(files) >= {"result.json", "dem_grit_shear_particles.pvd", "dem_grit_shear_bonds.pvd"}
+    listed = (outdir._pvd_files(out / "dem_grit_shear_particles.pvd")
+              | outdir._pvd_files(out / "dem_grit_shear_bonds.pvd"))
+    assert listed == {n for n in files if n.endswith(".vtp")} and listed
+    assert not (out / outdir.STAGING_DIR).exists()
+
+
+def test_a_finished_run_leaves_no_holder_in_its_lock(tmp_path, capsys):
+    """Only a killed run's pid stays in the lock file: after a normal finish the next run takes the lock
+    without calling it stale."""
+    out = tmp_path / "run"
+    with outdir.writer(out):
+        assert json.loads((out / outdir.LOCK_FILE).read_text())["pid"] == os.getpid()
+    assert (out / outdir.LOCK_FILE).read_text() == ""
+    with outdir.writer(out):
+        pass
+    assert "stale" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["binary", "typo"])
+def test_a_bad_parameter_file_is_named_and_writes_nothing(tmp_path, kind, capsys):
+    """A binary --params file ended in a bare UnicodeDecodeError message that did not name the file; a bad
+    file of either kind is refused before the out folder is made."""
+    from compare.cli import main
+    from fem import params as fp
+
+    path = tmp_path / "p.json"
+    if kind == "binary":
+        path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xf0\x9f" + bytes(range(128, 256)))
+    else:
+        doc = json.loads(fp.DEFAULT_PATH.read_text())
+        doc["interface"]["bk_etta"] = 2.0
+        path.write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    assert main(["run", "matrix", "--solver", "fem", "--params", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and ("not UTF-8 text" in err if kind == "binary" else "interface.bk_etta" in err)
+    assert not out.exists()
+
+
+def test_a_binary_measured_file_is_named(tmp_path):
+    from cases.measured import load_measured
+    from cases.errors import MeasuredDataError
+
+    path = tmp_path / "lab.xlsx"
+    path.write_bytes(b"PK\x03\x04\x14\x00\x06\x00" + bytes(64))
+    with pytest.raises(MeasuredDataError, match=r"measured data '.*lab\.xlsx': not a text CSV"):
+        load_measured(path)

@@ -23,13 +23,9 @@ TEST_OF = {"trs_mpa": "bend", "stiffness_n_per_mm": "bend", "peak_force_n": "ben
 
 def solver_params(solver: str, resolution: str = "coarse") -> dict:
     """The solver's calibrated parameter set (the shipped default file) as a dict."""
-    if solver == "fem":
-        from fem import params as fp
+    from compare.solvers import solver_api
 
-        return fp.load(None)[0]
-    from dem import params as dp
-
-    return json.loads(Path(dp.DEFAULT_PATH).read_text())
+    return solver_api(solver).shipped_params()
 
 
 def base_constants(solver: str, params: dict, resolution: str = "coarse") -> Base:

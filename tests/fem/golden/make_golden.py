@@ -9,8 +9,8 @@ code or parameters moves a value beyond its tolerance.
 
 Tolerances (relative; the debonded count is exact): TRS and peak force 1e-3, stiffness 1e-3. The
 sparse backends (PARDISO, CHOLMOD, QDLDL, SuperLU) give the same peaks to ~1e-11 relative and the BLAS
-thread count moves them by ~1e-12 (docs/fem.md, Speed), so 1e-3 is far above round-off and far below
-what a change of the laws or the step control does (0.1-2 %, docs/fem.md).
+thread count moves them by ~1e-12 (docs/speed.md), so 1e-3 is far above round-off and far below
+what a change of the laws or the step control does (0.1-2 %, docs/model-fem.md).
 """
 
 from __future__ import annotations
