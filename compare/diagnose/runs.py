@@ -1,9 +1,10 @@
 """Model runs for the diagnosis: the baseline and the extended models, cached on disk.
 
 :func:`model_run` is the one place that decides where a run is stored and whether a stored
-one is reused (``compare.runner.run_case`` with one out folder per distinct input: layout
-content, solver, test, resolution and parameter content). Repoint it at the project's
-result store when that lands.
+one is reused: ``compare.runner.run_case`` with one out folder per distinct input (layout
+content, solver, test, resolution and parameter content); run_case reuses a record only if the
+solver's code hash matches too. Repointing it at ``compare.store.Store`` is a change of this
+function alone.
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ def test_diagnose_end_to_end_fem(tmp_path, capsys):
     csv = _csv(tmp_path, [(GRITS[0], "critical_force_n", 60.0, 3.0, 10), (GRITS[1], "critical_force_n", 58.0, 3.0, 10)])
     out, store = tmp_path / "out", tmp_path / "store"
     rc = main(["diagnose", str(csv), "--solver", "fem", "--mechanisms", "shear_weak_interface", "--screen", "far",
-               "--layout-seeds", "1", "--no-grit-orientations", "--refine-cases", "0", "--bootstrap", "99", "--store", str(store),
+               "--layout-seeds", "1", "--no-grit-orientations", "--refine-cases", "0", "--bootstrap", "99",
+               "--store", str(store),
                "--out", str(out), "--quiet"])
     assert rc == 0
     j = json.loads((out / "diagnosis.json").read_text())

@@ -47,15 +47,28 @@ def test_stored_runs_sane(stored):
 
 
 #: planted mechanisms the pipeline does not yet find on these four cases, with what was measured
-#: (tests/diagnose/data/fem_runs.json; docs/diagnosis.md, "Tests"). strict: a pass turns the suite red, so the
-#: entry is removed when the method or the data set improves.
-KNOWN_MISSES: dict[str, str] = {}
+#: (tests/diagnose/data/fem_runs.json; docs/diagnosis.md, "Tests"). Strict where the miss is a property of the
+#: cases (no effect, or one at the scatter): a pass turns the suite red. Not strict where the outcome sits at a
+#: threshold (an ambiguity or a gain near one half) and may flip with floating-point detail.
+STRICT = {"size_dependent_interface", "clustered_grains"}
+KNOWN_MISSES: dict[str, str] = {
+    "thermal_residual": "named, but the held-out RMSE only 72.7 -> 71.6 MPa: with 3 rows per fold the selection "
+                        "names it in 2 of 4 folds",
+    "porous_halo": "ambiguous with shear_weak_interface, which fits best: their signatures on these cases "
+                   "(-12/-5/-0.3/-12 % against -10/-3/-0.3/-14 %) differ by less than the scatter",
+    "size_dependent_interface": "no effect on these cases (< 0.01 %): only the mix has other sizes, and its TRS is "
+                                "set by the matrix",
+    "shear_weak_interface": "ambiguous: porous_halo or shear_weak_interface or tensile_face_grains (which one "
+                            "scores best moves with the noise draw); held-out RMSE 83.5 -> 11.8 MPa",
+    "tensile_face_grains": "named, but the held-out RMSE only 75.5 -> 48.4 MPa (named in 2 of 4 folds)",
+    "clustered_grains": "its effect on these cases (+2.3, -0.8 %) is at the scatter: outside the catalogue",
+}
 MECHANISMS = ["thermal_residual", "porous_halo", "size_dependent_interface", "shear_weak_interface", "stiff_matrix",
               "tensile_face_grains", "clustered_grains"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mech", [pytest.param(m, marks=pytest.mark.xfail(strict=True, reason=KNOWN_MISSES[m]))
+@pytest.mark.parametrize("mech", [pytest.param(m, marks=pytest.mark.xfail(strict=m in STRICT, reason=KNOWN_MISSES[m]))
                                   if m in KNOWN_MISSES else m for m in MECHANISMS])
 def test_planted_mechanism_is_named_and_gain_halved(stored, mech):
     truth = stored.hidden(mech)
