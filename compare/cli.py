@@ -356,7 +356,7 @@ def _out_folder(args) -> None:
 
 #: commands that need no solver: their parser skips the solvers' own options, so that they start without
 #: importing numba, scikit-fem and the solvers (about 0.8 s of CPU) and answer bad input in well under a second
-SOLVERLESS_COMMANDS = ("cases", "measured")
+SOLVERLESS_COMMANDS = ("cases", "measured", "sweep", "grit", "store")
 
 
 def build_parser(solver_options: bool = True) -> argparse.ArgumentParser:
