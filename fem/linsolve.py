@@ -307,7 +307,8 @@ class Solver:
             self.fallbacks += 1  # not positive definite (error -4: zero or negative pivot)
             return superlu(a)
 
-        def solve(rhs, mat=mat):
+        def solve(rhs, mat=mat, owner=self):
+            # ``owner`` keeps this Solver (and so PARDISO's factor, freed with it) alive while the solve lives
             ps.set_phase(33)
             with solver_threads():
                 x = ps._call_pardiso(mat, np.asfortranarray(np.asarray(rhs, float).reshape(-1, 1)))

@@ -183,3 +183,18 @@ def test_crack_branches_separate_two_cracks():
     assert all(abs(p[0] - 16.5) < 1e-9 for p in b[1]["path_mm"])
     assert b[1]["y_range_mm"] == pytest.approx([0.0, y[29]])
     assert crack_branches_mm(np.array([[1.0, 1.0]])) == []
+
+
+@pytest.mark.parametrize("name", ["superlu", "cholmod", "pardiso", "qdldl"])
+def test_a_solve_outlives_its_solver(name):
+    """``Solver(name).factorize(a)`` used as a one-off: the returned solve keeps the factor alive (PARDISO
+    frees its factor with the Solver; a solve that outlived it crashed the process)."""
+    import gc
+
+    if not linsolve.available()[name]:
+        pytest.skip(f"{name} not installed")
+    a = spd(200)
+    b = np.arange(200, dtype=float)
+    solve = linsolve.Solver(name).factorize(a)
+    gc.collect()
+    np.testing.assert_allclose(a @ solve(b), b, rtol=1e-10, atol=1e-10)
