@@ -173,18 +173,21 @@ def plot_dtrs_vs_ltotal(res: SeriesResult, path: Path) -> Path:
     groups = _series_groups(res)
     for ser, names in groups.items():
         for s in res.solvers:
-            xs, ys, lo, hi = [], [], [], []
+            known = {True: ([], [], [], []), False: ([], [], [], [])}   # spread measured (or a point) / not
             for n in names:
                 iv = res.cases[n].solvers[s].d_trs
                 if iv is None:
                     continue
+                xs, ys, lo, hi = known[iv.lo is not None]
                 xs.append(res.cases[n].case.l_total_mm + offset.get(s, 0.0))
                 ys.append(iv.mean)
                 lo.append(iv.mean - (iv.lo if iv.lo is not None else iv.mean))
                 hi.append((iv.hi if iv.hi is not None else iv.mean) - iv.mean)
-            if xs:
-                ax.errorbar(xs, ys, yerr=[lo, hi], fmt=marker_of.get(ser, "o"), color=COLOURS.get(s), ms=5,
-                            capsize=3, lw=1, label=f"{s}: {ser}")
+            for measured, (xs, ys, lo, hi) in known.items():
+                if xs:
+                    ax.errorbar(xs, ys, yerr=[lo, hi], fmt=marker_of.get(ser, "o"), color=COLOURS.get(s), ms=5,
+                                capsize=3, lw=1, mfc=None if measured else "none",
+                                label=f"{s}: {ser}" + ("" if measured else " (one layout: spread not measured)"))
     px, py, lx, ly = [], [], [], []
     for n, cr in res.cases.items():
         if "pfc2d_d_trs_pct" in cr.paper:
@@ -199,7 +202,8 @@ def plot_dtrs_vs_ltotal(res: SeriesResult, path: Path) -> Path:
         ax.plot(lx, ly, "*", color=COLOURS["lab"], ms=12, label="lab (Table 5)")
     ax.set_xlabel("L_total (mm, hexagon perimeters)")
     ax.set_ylabel("D_TRS (%)")
-    ax.set_title(f"D_TRS against L_total, {res.resolution}; bars: 95 % intervals", fontsize=10)
+    ax.set_title(f"D_TRS against L_total, {res.resolution}; bars: 95 % intervals; open: spread not measured",
+                 fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
