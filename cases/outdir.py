@@ -86,12 +86,24 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+#: the staging folders this process's :func:`writer` calls hold (resolved paths): a solver's ``run`` given one
+#: of them as ``out_dir`` is already inside a held, staged run and writes there directly (no second lock)
+_HELD_STAGING: set[str] = set()
+
+
+def is_held_staging(path) -> bool:
+    """Whether ``path`` is the staging folder of a :func:`writer` this process holds."""
+    return str(Path(path).resolve()) in _HELD_STAGING
+
+
 class _Lock:
-    def __init__(self, out: Path):
-        self.path = out / LOCK_FILE
+    def __init__(self, out: Path, name: str = LOCK_FILE):
+        self.path = out / name
         self.fd = None
 
-    def acquire(self) -> None:
+    def acquire(self, wait: bool = False, what: str = "--out") -> None:
+        """Take the lock; held by another process: OutputBusyError, or with ``wait`` a message on stderr
+        naming the holder and then a wait until it is released."""
         import fcntl
 
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
@@ -99,10 +111,13 @@ class _Lock:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = _read_holder(fd)
-            os.close(fd)
-            raise OutputBusyError(
-                f"output folder {str(self.path.parent)!r}: another dtrs run is writing there "
-                f"({holder}); wait for it to finish or choose another --out") from None
+            if not wait:
+                os.close(fd)
+                raise OutputBusyError(
+                    f"output folder {str(self.path.parent)!r}: another dtrs run is writing there "
+                    f"({holder}); wait for it to finish or choose another {what}") from None
+            print(f"dtrs: {self.path}: held by another run ({holder}); waiting for it", file=sys.stderr, flush=True)
+            fcntl.flock(fd, fcntl.LOCK_EX)
         old = _read_holder_dict(fd)
         if old and old.get("host") == socket.gethostname() and isinstance(old.get("pid"), int) \
                 and old["pid"] != os.getpid() and not _pid_alive(old["pid"]):
@@ -199,6 +214,7 @@ class Staged:
         if self.dir.is_dir() and not any(self.dir.glob("checkpoint_*")):
             shutil.rmtree(self.dir)
         self.dir.mkdir(exist_ok=True)
+        _HELD_STAGING.add(str(self.dir.resolve()))
         return self.dir
 
     def commit(self) -> None:
@@ -225,9 +241,26 @@ def writer(out_dir, what: str = "--out"):
     :class:`Staged`. The lock is released on the way out, whatever happens."""
     out = check_out_dir(out_dir, what)
     lock = _Lock(out)
-    lock.acquire()
+    lock.acquire(what=what)
+    staged = Staged(out)
     try:
         recover(out)
-        yield Staged(out)
+        yield staged
+    finally:
+        _HELD_STAGING.discard(str(staged.dir.resolve()))
+        lock.release()
+
+
+@contextmanager
+def entry_lock(folder, name: str):
+    """Hold ``folder/name`` (a lock file, ``fcntl.flock``) for one cache entry's computation: another
+    process holding it is named on stderr and waited for (so two runs never compute one entry at once).
+    The file stays (see :meth:`_Lock.release`)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = _Lock(folder, name)
+    lock.acquire(wait=True)
+    try:
+        yield
     finally:
         lock.release()

@@ -237,7 +237,7 @@ def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coa
     ``vtk``: the layouts (case names / specs) whose runs write VTK files, True for all (a coarse FEM bend
     writes about 100 MB of frames; the report renders only the Table 5 case's).
     ``compute=False``: no run at all; what the store lacks comes back with status "missing"."""
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, as_completed
 
     from .solvers import solver_api
 
@@ -266,9 +266,9 @@ def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coa
     if todo:
         cluster = None
         if scheduler is None:
-            # dask's scratch space inside the store, not the system's temp folder (docs/reliability.md)
-            cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=processes,
-                                   dashboard_address=None, local_directory=str(Path(store.root) / ".dask-scratch"))
+            from .sweep import local_cluster
+
+            cluster = local_cluster(workers or 1, store.root, processes)     # scratch space inside the store
             client = Client(cluster)
         else:
             client = Client(scheduler)

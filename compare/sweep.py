@@ -21,6 +21,15 @@ from .runner import check_run_args, run_case
 from .solvers import solver_api
 
 
+def local_cluster(workers: int, root, processes: bool = True):
+    """A dask LocalCluster of ``workers`` single-thread workers whose scratch space is ``root/.dask-scratch``:
+    inside the command's output tree, not the system's temp folder (docs/reliability.md)."""
+    from dask.distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=None,
+                        local_directory=str(Path(root) / ".dask-scratch"))
+
+
 @dataclass
 class SweepItem:
     solver: str
@@ -75,7 +84,7 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
     ``processes=False`` runs the local workers as threads; ``run`` replaces
     :func:`compare.runner.run_case` (same signature), for tests of the scheduling.
     """
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, as_completed
 
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         # 0 once ran one worker silently and -1 hung in LocalCluster
@@ -109,9 +118,7 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
                 jobs.append((solver, case, test, resolution, seed, params.get(solver), d, force))
     cluster = None
     if scheduler is None:
-        # dask's scratch space inside the out tree, not the system's temp folder (docs/reliability.md)
-        cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=processes,
-                               dashboard_address=None, local_directory=str(out_root / ".dask-scratch"))
+        cluster = local_cluster(workers or 1, out_root, processes)
         client = Client(cluster)
     else:
         client = Client(scheduler)

@@ -18,7 +18,7 @@ import json
 import time
 from pathlib import Path
 
-from cases import Layout, ResultRecord, get_layout
+from cases import Layout, ResultRecord, get_layout, outdir
 
 from . import params as P
 from .packing import RESOLUTIONS as PACKING_LEVELS
@@ -108,9 +108,12 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     """Run one virtual test and return the shared :class:`cases.ResultRecord`.
 
     layout: a Layout or a case name / spec; params: None (dem/params/default.json), a path or a dict;
-    out_dir: where result.json and the VTK series go (VTK only if ``vtk``);
+    out_dir: where result.json and the VTK series go (VTK only if ``vtk``), through :func:`cases.outdir.writer`
+    (one writer, refused with OutputBusyError while another run holds it; written to ``out_dir/.dtrs-staging``
+    and committed as one set when complete);
     cache_dir: a run cache (used by the calibration so that a rerun resumes): a record found under
-    :func:`run_cache_key` is returned as it was written, a new one is written there atomically;
+    :func:`run_cache_key` is returned as it was written, a new one is written there atomically, one
+    process per entry (another waits for it, then reuses its record);
     checkpoint: where a long run saves its state every few minutes (:mod:`dem.checkpoint`) so that the
     same call, rerun after an interruption, goes on from there: "auto" (the default) puts it beside the
     run cache's record or in ``out_dir`` (no checkpoint if neither is given), None turns it off, a path
@@ -118,19 +121,30 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     layout, level, source = _check_inputs(layout, test, resolution, seed, params, grain_model)
     if not (checkpoint is None or checkpoint == "auto" or isinstance(checkpoint, (str, Path))):
         raise ValueError(f"checkpoint = {checkpoint!r}: allowed 'auto', None or a file path")
+    if out_dir is not None and not outdir.is_held_staging(out_dir):
+        # a direct call: one writer, the run staged and committed as one set (cases/outdir.py), as the CLI's
+        # runs are; the runner and the store hold the folder themselves and pass their staging folder
+        with outdir.writer(out_dir, what="out_dir") as held:
+            staging = held.begin()
+            rec = run(layout, test, resolution, seed, params, staging, progress, vtk, grain_model=grain_model,
+                      protocol=protocol, cache_dir=cache_dir, checkpoint=checkpoint)
+            held.commit()
+        return rec
     key = run_cache_key(layout, test, resolution, seed, level, grain_model, protocol)
     if cache_dir is not None:
         path = Path(cache_dir) / f"{test}-{key}.json"
-        if path.exists():
-            rec = ResultRecord.load(path)
-            if out_dir is not None:
-                rec.save(Path(out_dir) / "result.json")
-            return rec
-        if checkpoint == "auto":
-            checkpoint = Path(cache_dir) / f"{test}-{key}.checkpoint.npz"
-        rec = run(layout, test, resolution, seed, params, out_dir, progress, vtk, grain_model=grain_model,
-                  protocol=protocol, checkpoint=checkpoint)
-        rec.save(path)
+        # one writer per entry: a second calibration into the same cache waits, then reuses the record
+        with outdir.entry_lock(cache_dir, f"{test}-{key}.lock"):
+            if path.exists():
+                rec = ResultRecord.load(path)
+                if out_dir is not None:
+                    rec.save(Path(out_dir) / "result.json")
+                return rec
+            if checkpoint == "auto":
+                checkpoint = Path(cache_dir) / f"{test}-{key}.checkpoint.npz"
+            rec = run(layout, test, resolution, seed, params, out_dir, progress, vtk, grain_model=grain_model,
+                      protocol=protocol, checkpoint=checkpoint)
+            rec.save(path)
         return rec
     if checkpoint == "auto":
         checkpoint = None if out_dir is None else Path(out_dir) / f"checkpoint_{test}.npz"

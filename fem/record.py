@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cases import Layout, ResultRecord, get_layout
+from cases import Layout, ResultRecord, get_layout, outdir
 
 from . import params as params_mod
 from .errors import FEMInputError
@@ -62,10 +62,19 @@ def run(layout, test="bend", resolution="coarse", seed=0, params=None, out_dir=N
     """Run one virtual test and return (and, with ``out_dir``, save) its ResultRecord.
 
     ``params``: None (the shipped fem/params/default.json), a path, or a dict.
-    ``out_dir``: writes ``result.json`` and, if ``vtk``, ``fem.pvd`` + ``fem_NNNN.vtu``.
+    ``out_dir``: writes ``result.json`` and, if ``vtk``, ``fem.pvd`` + ``fem_NNNN.vtu``, through
+    :func:`cases.outdir.writer` (one writer, refused with OutputBusyError while another run holds it; staged in
+    ``out_dir/.dtrs-staging`` and committed as one set when complete).
     """
     layout = _check(layout, test, resolution, seed)
     p, source = params_mod.load(params)
+    if out_dir is not None and not outdir.is_held_staging(out_dir):
+        # a direct call: one writer, the run staged and committed as one set (cases/outdir.py), as the CLI's
+        # runs are; the runner and the store hold the folder themselves and pass their staging folder
+        with outdir.writer(out_dir, what="out_dir") as held:
+            rec = run(layout, test, resolution, seed, params, held.begin(), progress, vtk)
+            held.commit()
+        return rec
     t0 = time.perf_counter()
     writer = None
     if out_dir is not None and vtk:

@@ -354,3 +354,150 @@ def test_a_binary_measured_file_is_named(tmp_path):
     path.write_bytes(b"PK\x03\x04\x14\x00\x06\x00" + bytes(64))
     with pytest.raises(MeasuredDataError, match=r"measured data '.*lab\.xlsx': not a text CSV"):
         load_measured(path)
+
+
+# ------------------------------------------------- library callers, the run cache, diagnose's scratch space
+class _Killed(BaseException):
+    """An interrupt in the middle of a run (a BaseException, as KeyboardInterrupt is, but one pytest lets by)."""
+
+def _old_set(out: Path, names) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    for n in names:
+        (out / n).write_text(f"old {n}")
+    return {n: (out / n).read_text() for n in names}
+
+
+@pytest.mark.parametrize("solver", ["fem", "dem"])
+def test_a_direct_api_run_with_out_dir_is_one_staged_writer(tmp_path, monkeypatch, solver):
+    """``fem.api.run`` / ``dem.api.run`` called with ``out_dir`` (not through the CLI): refused while another
+    run holds the folder, before any work; and a run interrupted after writing frames leaves the folder's old
+    set as it was (before: no lock, frames written over the old ones in place)."""
+    import dem.virtual.common
+    import dem.virtual.compression
+    import fem.record
+
+    if solver == "fem":
+        from fem.api import run as api_run
+        names = ["result.json", "fem.pvd", "fem_0000.vtu"]
+        call = dict(layout="grit-h230", test="grit_shear")
+
+        def half_run(layout, p, resolution, progress, writer):   # frames written, then the interrupt
+            (writer.dir / "fem_0000.vtu").write_text("new")
+            (writer.dir / "fem.pvd").write_text("new")
+            raise _Killed
+
+        monkeypatch.setattr(fem.record, "_run_grit", half_run)
+    else:
+        from dem.api import run as api_run
+        names = ["result.json", "dem_compression_particles.pvd", "dem_compression_particles_0000.vtp"]
+        call = dict(layout="matrix", test="compression")
+
+        def half_run(sim, proto, progress, frame, checkpoint=None):
+            (frame.dir / "dem_compression_particles_0000.vtp").write_text("new")
+            (frame.dir / "dem_compression_particles.pvd").write_text("new")
+            raise _Killed
+
+        monkeypatch.setattr(dem.virtual.common, "make_simulation", lambda *a, **k: None)
+        monkeypatch.setattr(dem.virtual.compression, "run_compression", half_run)
+    out = tmp_path / "run"
+    old = _old_set(out, names)
+    with outdir.writer(out):
+        with pytest.raises(outdir.OutputBusyError, match="another dtrs run is writing there.*choose another out_dir"):
+            api_run(**call, out_dir=out, progress=False)
+    with pytest.raises(_Killed):
+        api_run(**call, out_dir=out, progress=False)
+    assert {n: (out / n).read_text() for n in names} == old
+    assert not outdir.is_incomplete(out)
+    assert (out / outdir.STAGING_DIR / names[2]).read_text() == "new"     # the half run stayed in staging
+
+
+def test_a_direct_fem_run_commits_its_set_and_the_runner_is_not_locked_twice(tmp_path):
+    """A finished direct call replaces the old set as one (the stale frame goes); through the runner (which
+    holds the folder and passes its staging folder) the same call is not refused by its own lock."""
+    from fem.api import run as api_run
+
+    out = tmp_path / "run"
+    _old_set(out, ["fem_0099.vtu"])
+    rec = api_run("grit-h230", test="grit_shear", out_dir=out, progress=False)
+    assert ResultRecord.load(out / "result.json").critical_force_n == rec.critical_force_n
+    frames = {p.name for p in out.glob("fem_*.vtu")}
+    assert frames and "fem_0099.vtu" not in frames and not (out / outdir.STAGING_DIR).exists()
+    r2, reused = runner.run_case(get_layout("grit-h230"), "fem", test="grit_shear", out_dir=tmp_path / "r",
+                                 progress=False, vtk=False)
+    assert not reused and r2.critical_force_n == rec.critical_force_n
+    assert (tmp_path / "r" / "result.json").is_file() and not (tmp_path / "r" / outdir.STAGING_DIR).exists()
+
+
+def test_two_calibrations_never_compute_one_cache_entry(tmp_path, monkeypatch, capsys):
+    """The DEM run cache: while one process computes an entry, another asking for it waits (saying so) and
+    then returns that record instead of computing it again and overwriting it."""
+    import threading
+
+    import dem.virtual.common
+    from dem import params as P
+    from dem.record import run, run_cache_key
+    from dem.virtual.compression import CompressionProtocol
+
+    def computed(*a, **k):
+        raise AssertionError("the entry was computed a second time")
+
+    monkeypatch.setattr(dem.virtual.common, "make_simulation", computed)
+    proto = CompressionProtocol(side_mm=3.0, max_strain=0.01)
+    level = P.load(None, level="coarse")[0]["levels"]["coarse"]
+    lay = get_layout("matrix")
+    key = run_cache_key(lay, "compression", "coarse", 0, level, "clump", proto)
+    theirs = ResultRecord(test="compression", solver="dem", case="matrix", resolution="coarse",
+                          layout_hash=lay.content_hash(), thickness_mm=lay.specimen.thickness_mm, peak_force_n=1.0,
+                          ucs_mpa=100.0, e_gpa=50.0, nu=0.2, seed=0)
+    got = {}
+
+    def second():
+        try:
+            got["rec"] = run("matrix", test="compression", progress=False, vtk=False, protocol=proto,
+                             cache_dir=tmp_path)
+        except BaseException as exc:        # noqa: BLE001 (reported by the assertion below)
+            got["error"] = exc
+
+    import fcntl
+
+    fd = os.open(tmp_path / f"compression-{key}.lock", os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)           # the first calibration, computing the entry
+    try:
+        t = threading.Thread(target=second)
+        t.start()
+        t.join(1.0)
+        assert t.is_alive(), got             # waiting, not computing
+        theirs.save(tmp_path / f"compression-{key}.json")
+    finally:
+        os.close(fd)                         # its record written, it lets go
+    t.join(30.0)
+    assert not t.is_alive() and "error" not in got, got
+    assert got["rec"].to_dict() == theirs.to_dict()
+    assert "waiting for it" in capsys.readouterr().err
+
+
+def test_diagnose_dask_scratch_goes_inside_the_out_tree(tmp_path, monkeypatch):
+    """`dtrs diagnose --workers N`: the local cluster's scratch space is OUT/.dask-scratch (before: the system
+    temp folder), through the sweep's cluster helper; the command passes its --out."""
+    from compare.cli import main
+    from compare.diagnose import pipeline
+
+    def where(job):                          # (a nested function: dask ships it by value)
+        from distributed import get_worker
+        return get_worker().local_directory
+
+    monkeypatch.setattr(pipeline, "_job", where)
+    dirs = pipeline.run_jobs([1, 2], workers=2, progress=False, scratch_root=tmp_path / "out")
+    for d in dirs:
+        assert Path(d).resolve().is_relative_to((tmp_path / "out" / ".dask-scratch").resolve()), d
+    seen = {}
+
+    def fake_diagnose(rows, **kw):
+        seen.update(kw)
+        raise pipeline.DiagnoseError("stopped by the test")
+
+    monkeypatch.setattr(pipeline, "diagnose", fake_diagnose)
+    csv = tmp_path / "measured.csv"
+    csv.write_text('case,quantity,value,std,n,note\n"grit:h_um=250,size_um=550",critical_force_n,60,3,10,t\n')
+    assert main(["diagnose", str(csv), "--workers", "2", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert Path(seen["scratch_root"]) == tmp_path / "o"

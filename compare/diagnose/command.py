@@ -71,7 +71,7 @@ def cmd_diagnose(args) -> int:
                  layout_seeds=args.layout_seeds, refine_cases=args.refine_cases, assumed_cv=args.assumed_cv,
                  scheduler=args.scheduler, workers=args.workers, bootstrap=args.bootstrap, seed=args.seed,
                  screen=args.screen, numerical_rel=args.numerical_rel,
-                 grit_orientations=not args.no_grit_orientations,
+                 grit_orientations=not args.no_grit_orientations, scratch_root=out,
                  progress=not args.quiet)
     j = write(d, out)
     if args.json:

@@ -119,8 +119,10 @@ def _job(job):
     return _value(rec, fld), ext.levers.fixture_compliance_factor
 
 
-def run_jobs(jobs: list, scheduler: str | None = None, workers: int | None = None, progress: bool = True) -> list:
-    """Values of the jobs in order: in this process, on a local dask cluster (workers > 1) or at scheduler."""
+def run_jobs(jobs: list, scheduler: str | None = None, workers: int | None = None, progress: bool = True,
+             scratch_root: str | Path = ".") -> list:
+    """Values of the jobs in order: in this process, on a local dask cluster (workers > 1, its scratch space
+    in ``scratch_root/.dask-scratch``) or at scheduler."""
     if not jobs:
         return []
     if scheduler is None and (workers or 1) <= 1:
@@ -131,11 +133,13 @@ def run_jobs(jobs: list, scheduler: str | None = None, workers: int | None = Non
                 print(f"  run {k}/{len(jobs)}: {j[0]} {j[1] or 'baseline'} {j[2] if j[2] is not None else ''}",
                       flush=True)
         return out
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
+
+    from compare.sweep import local_cluster
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None)
+        cluster = local_cluster(workers, scratch_root)
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -211,9 +215,11 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
              mechanisms: list[str] | None = None, layout_seeds: int = 2, refine_cases: int = 1,
              assumed_cv: float | None = None, scheduler: str | None = None, workers: int | None = None,
              bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "all",
-             numerical_rel: float | None = None, grit_orientations: bool = True) -> Diagnosis:
+             numerical_rel: float | None = None, grit_orientations: bool = True,
+             scratch_root: str | Path | None = None) -> Diagnosis:
     """The whole diagnosis of measured rows (see the module docstring); ``screen``: "all" runs every value of
-    the screening grid, "far" only its far end (a linear surrogate, half the screening runs)."""
+    the screening grid, "far" only its far end (a linear surrogate, half the screening runs); ``scratch_root``:
+    where a local dask cluster keeps its scratch space (``scratch_root/.dask-scratch``; default the store)."""
     if screen not in ("all", "far"):
         raise DiagnoseError(f"screen = {screen!r}: allowed 'all' or 'far'")
     if solver not in ("fem", "dem"):
@@ -283,7 +289,8 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         where.append(("kmatrix",))
     if progress:
         print(f"diagnose: {len(jobs)} model runs (stored ones are reused) in {store}", flush=True)
-    values = run_jobs(jobs, scheduler, workers, progress)
+    scratch_root = store if scratch_root is None else scratch_root
+    values = run_jobs(jobs, scheduler, workers, progress, scratch_root)
 
     k_matrix = None
     fine = {}
@@ -356,7 +363,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         theta = c.fitted["theta"]
         jobs = [(rows[k].case, sel.cause, theta, solver, rows[k].test, resolution, str(store), rows[k].field)
                 for k in idx]
-        vals = run_jobs(jobs, scheduler, workers, progress)
+        vals = run_jobs(jobs, scheduler, workers, progress, scratch_root)
         full = []
         for (val, comp), k in zip(vals, idx):
             if comp and rows[k].field == "stiffness_n_per_mm":
