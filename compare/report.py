@@ -266,15 +266,30 @@ def render_damage(folder: str | Path, solver: str, rec, path: Path) -> Path | No
 
     pv.OFF_SCREEN = True
     mesh = pv.read(file)
-    pl = pv.Plotter(off_screen=True, window_size=(1400, 420))
+    pl = pv.Plotter(off_screen=True, window_size=(1600, 480))
+    # the colour scale runs to the frame's largest damage (at the peak it is local and often far below 1)
+    top = float(np.max(mesh["damage"])) if mesh["damage"].size else 0.0
+    clim = (0.0, max(top, 1e-6))
     if solver == "fem":
-        pl.add_mesh(mesh, scalars="damage", cmap="inferno", clim=(0, 1), show_edges=False,
-                    scalar_bar_args={"title": "FEM damage"})
+        pl.add_mesh(mesh, scalars="damage", cmap="hot_r", clim=clim, show_edges=False,
+                    scalar_bar_args={"title": f"FEM matrix damage (max {top:.2g})", "position_x": 0.05,
+                                     "width": 0.4})
+        if "grain" in mesh.cell_data and np.any(mesh["grain"] >= 0):
+            grains = mesh.threshold(-0.5, scalars="grain")   # the diamonds (grain index >= 0), drawn over
+            pl.add_mesh(grains, color="#4a6fa5", show_edges=False)
+        if "interface_damage" in mesh.point_data and np.any(mesh["interface_damage"] > 0):
+            # the cohesive interfaces' damage at their nodes (before the peak the diamonds debond first)
+            hit = mesh["interface_damage"] > 0
+            itf = pv.PolyData(mesh.points[hit])
+            itf["interface damage"] = mesh["interface_damage"][hit]
+            pl.add_mesh(itf, scalars="interface damage", cmap="cool", clim=(0, 1), point_size=4,
+                        render_points_as_spheres=True,
+                        scalar_bar_args={"title": "interface damage", "position_x": 0.55, "width": 0.4})
     else:
-        pl.add_mesh(mesh, scalars="damage", cmap="inferno", clim=(0, 1), point_size=3,
-                    render_points_as_spheres=True, scalar_bar_args={"title": "DEM broken-bond share"})
+        pl.add_mesh(mesh, scalars="damage", cmap="hot_r", clim=clim, point_size=3,
+                    render_points_as_spheres=True, scalar_bar_args={"title": f"DEM broken-bond share (max {top:.2g})"})
     pl.view_xy()
-    pl.camera.zoom(1.3)
+    pl.camera.zoom(2.2)
     pl.add_text(f"{solver} {rec.case}: frame at {t:.4g} {'mm' if solver == 'fem' else 's'} (peak)", font_size=9)
     path.parent.mkdir(parents=True, exist_ok=True)
     pl.screenshot(str(path))
