@@ -21,10 +21,9 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .errors import LayoutError, PackingError
-from .geometry import hexagon_vertices, polygon_gaps, surface_gaps
+from .geometry import hexagon_vertices, kdtree, polygon_gaps, surface_gaps
 from .grain import Grain
 from .layout import (
     DEFAULT_GRAIN_GAP_MM,
@@ -84,10 +83,11 @@ def _check_rsa_room(sizes_um: list[float], specimen: Specimen, surface_gap_mm: f
     need = sum(0.5 * math.sqrt(3.0) * (s * 1e-3 + grain_gap_mm) ** 2 for s in sizes_um)
     frac = need / room if room > 0 else math.inf
     if frac > RSA_JAMMING_FRACTION:
+        own = sum(0.5 * math.sqrt(3) * (s * 1e-3) ** 2 for s in sizes_um) / (L * H)
         raise PackingError(
-            f"{who}: {len(sizes_um)} grains ({sum(0.5 * math.sqrt(3) * (s * 1e-3) ** 2 for s in sizes_um) / (L * H):.3f}"
-            f" area fraction) with grain_gap_mm = {grain_gap_mm:g} need {frac:.3f} of the room inside the surface "
-            f"gap; random sequential addition jams at {RSA_JAMMING_FRACTION} (Feder 1980): allowed at most that. "
+            f"{who}: {len(sizes_um)} grains ({own:.3f} area fraction) with grain_gap_mm = {grain_gap_mm:g} need "
+            f"{frac:.3f} of the room inside the surface gap; random sequential addition jams at "
+            f"{RSA_JAMMING_FRACTION} (Feder 1980): allowed at most that. "
             f"Lower count/conc_pct or grain_gap_mm, or use uniform/rows")
 
 
@@ -100,7 +100,8 @@ def _check_size(size_um, who: str, specimen: Specimen | None = None) -> float:
                           f"(smaller than any solver level resolves)")
     if specimen is not None and size_um * 1e-3 >= min(specimen.length_mm, specimen.height_mm):
         raise LayoutError(f"{who}: size_um = {size_um:g}: a grain wider than the {specimen.length_mm:g} x "
-                          f"{specimen.height_mm:g} mm specimen; allowed below {min(specimen.length_mm, specimen.height_mm) * 1e3:g} um")
+                          f"{specimen.height_mm:g} mm specimen; allowed below "
+                          f"{min(specimen.length_mm, specimen.height_mm) * 1e3:g} um")
     return float(size_um)
 
 
@@ -120,17 +121,18 @@ def matrix(specimen: Specimen | None = None, **layout_kw) -> Layout:
 
 # --------------------------------------------------------------------- uniform
 def _staggered_centres(count: int, n_rows: int, specimen: Specimen) -> np.ndarray:
-    per_row = [count // n_rows + (1 if r < count % n_rows else 0) for r in range(n_rows)]
-    dy = specimen.height_mm / n_rows
-    pts = []
-    for r, m in enumerate(per_row):
-        if m == 0:
-            continue
-        px = specimen.length_mm / m
-        shift = -0.25 if r % 2 == 0 else 0.25
-        x = (np.arange(m) + 0.5 + shift) * px
-        pts.append(np.column_stack((x, np.full(m, (r + 0.5) * dy))))
-    return np.vstack(pts)
+    """Row r holds count // n_rows grains (the first count % n_rows rows one more) at pitch L / m, shifted
+    by -1/4 or +1/4 pitch on alternate rows; rows at (r + 1/2) h / n_rows. Row-major order, as arrays (a
+    Python loop over rows made 1000 grains of 10 um take seconds over the ~600 row counts tried)."""
+    rows = np.arange(n_rows)
+    per_row = count // n_rows + (rows < count % n_rows)
+    r = np.repeat(rows, per_row)
+    m = per_row[r]
+    i = np.arange(count) - np.repeat(np.cumsum(per_row) - per_row, per_row)
+    shift = np.where(r % 2 == 0, -0.25, 0.25)
+    x = (i + 0.5 + shift) * (specimen.length_mm / m)
+    y = (r + 0.5) * (specimen.height_mm / n_rows)
+    return np.column_stack((x, y))
 
 
 def uniform(
@@ -156,7 +158,7 @@ def uniform(
         if specimen.height_mm / n_rows < size_um * 1e-3:
             break
         centres = _staggered_centres(n, n_rows, specimen)
-        nn = cKDTree(centres).query(centres, k=2)[0][:, 1].min() if n > 1 else math.inf
+        nn = kdtree(centres).query(centres, k=2)[0][:, 1].min() if n > 1 else math.inf
         if nn <= best_nn:
             continue
         grains = tuple(Grain(float(x), float(y), size_um, angle_deg) for x, y in centres)
@@ -202,6 +204,7 @@ def _rsa(
             raise PackingError(f"{who}: a {size:g} um grain with surface_gap_mm={surface_gap_mm} does not fit "
                                f"in {L} x {H} mm")
         ok_grain = None
+        tree = None                   # of the placed centres, built at the first batch that needs it
         for _ in range(max(1, max_attempts // batch)):
             xs = rng.uniform(lo, L - lo, batch)
             ys = rng.uniform(lo, H - lo, batch)
@@ -209,10 +212,18 @@ def _rsa(
             cand_v = hexagon_vertices(xs, ys, np.full(batch, d), ang)
             valid = surface_gaps(cand_v, L, H) >= surface_gap_mm
             if placed_r.size and valid.any():
-                dist = np.linalg.norm(np.stack((xs, ys), 1)[:, None, :] - placed_xy[None, :, :], axis=2)
-                ci, pj = np.nonzero(dist < R + placed_r[None, :] + grain_gap_mm)
-                keep = valid[ci]
-                ci, pj = ci[keep], pj[keep]
+                # candidates near a placed grain, through a k-d tree of the placed centres (a dense candidate x
+                # placed distance matrix made 1000 grains take seconds)
+                if tree is None:
+                    tree = kdtree(placed_xy)
+                cand = np.flatnonzero(valid)
+                near = tree.query_ball_point(np.column_stack((xs[cand], ys[cand])), R + placed_r.max() + grain_gap_mm)
+                ci = np.repeat(cand, [len(n) for n in near])
+                pj = np.fromiter((j for n in near for j in n), dtype=np.int64, count=len(ci))
+                if ci.size:
+                    dist = np.hypot(xs[ci] - placed_xy[pj, 0], ys[ci] - placed_xy[pj, 1])
+                    close = dist < R + placed_r[pj] + grain_gap_mm
+                    ci, pj = ci[close], pj[close]
                 if ci.size:
                     gaps = polygon_gaps(cand_v[ci], placed_v[pj])
                     bad = ci[gaps < grain_gap_mm]
@@ -372,7 +383,8 @@ def read_grains_csv(path: str | Path) -> tuple[Grain, ...]:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise LayoutError(f"file: {str(path)!r} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}); "
+        raise LayoutError(f"file: {str(path)!r} is not UTF-8 text (byte {exc.start}: "
+                          f"{raw[exc.start:exc.start + 1]!r}); "
                           f"expected a CSV with columns {', '.join(CSV_COLUMNS)}") from None
     lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
              if line.strip() and not line.lstrip().startswith("#")]
@@ -449,7 +461,7 @@ def grit(h_um: float, size_um: float = 550.0, angle_deg: float = 0.0, **layout_k
     30 deg a vertex points up, d/sqrt(3) above it. The out-of-plane thickness
     used to turn the 2D line force into a 3D force is the grain's own width
     d (a grain as thick as it is wide); a modelling choice, documented in
-    docs/cases.md.
+    docs/user-guide.md.
     """
     size_um = _check_size(size_um, "grit")
     _check_angle(angle_deg, "grit")
@@ -461,6 +473,15 @@ def grit(h_um: float, size_um: float = 550.0, angle_deg: float = 0.0, **layout_k
                           f"{top_um + bottom_um:.1f} um at angle_deg = {angle_deg:g}")
     spec = Specimen(thickness_mm=size_um * 1e-3, **GRIT_BLOCK)
     y = spec.height_mm + (h_um - top_um) * 1e-3
+    # the embedded part must sit inside the block, clear of its sides and bottom: a grain wider than the block
+    # or buried deeper than it is no single-grit test (the property test found size_um=5999 accepted)
+    lo = probe.vertices_mm() + np.array([spec.midspan_x_mm, y])
+    if lo[:, 1].min() < DEFAULT_SURFACE_GAP_MM or lo[:, 0].min() < DEFAULT_SURFACE_GAP_MM \
+            or lo[:, 0].max() > spec.length_mm - DEFAULT_SURFACE_GAP_MM:
+        raise LayoutError(f"grit: size_um = {size_um:g} with h_um = {h_um:g}: the grain reaches "
+                          f"{(spec.height_mm - lo[:, 1].min()) * 1e3:.0f} um deep and {np.ptp(lo[:, 0]) * 1e3:.0f} um "
+                          f"wide; allowed inside the {spec.length_mm:g} x {spec.height_mm:g} mm block, "
+                          f"{DEFAULT_SURFACE_GAP_MM:g} mm from its sides and bottom")
     g = Grain(spec.midspan_x_mm, y, size_um, angle_deg)
     return Layout(spec, (g,), allow_surface_cut=True, **layout_kw)
 
@@ -473,7 +494,7 @@ def grit_orientations(h_um: float, size_um: float = 550.0,
     critical force depends strongly on whether its widest section sits
     below the bond level (undercut) or above it. Calibrating and verifying
     on the mean over one period of orientations removes that arbitrary
-    choice (docs/cases.md has the measured spread).
+    choice (docs/user-guide.md has the measured spread).
     """
     if not angles_deg:
         raise LayoutError("grit_orientations: angles_deg is empty: give at least one angle")

@@ -8,7 +8,7 @@ in a 30 x 6 mm section).
 Total contact length L_total: the code reports the true perimeter of the
 across-flats hexagons, sum 2 sqrt(3) d (``l_total_mm``), and beside it the
 circle convention sum pi d (``l_total_circle_mm``) that the paper's figures
-are close to (within about 4 %; see docs/cases.md).
+are close to (within about 4 %; see docs/user-guide.md).
 """
 
 from __future__ import annotations
@@ -19,10 +19,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .errors import LayoutError
-from .geometry import hexagon_vertices, polygon_gaps, surface_gaps
+from .geometry import hexagon_vertices, kdtree, polygon_gaps, surface_gaps
 from .grain import MAX_ANGLE_DEG, MIN_GRAIN_SIZE_UM, Grain  # noqa: F401  (the bounds, re-exported)
 from .specimen import Specimen
 
@@ -134,7 +133,7 @@ class Layout:
         """Pairs of grains closer than min_gap, with their gaps (-1 where overlapping)."""
         centres = self.centres_mm()
         radii = self.sizes_mm() / math.sqrt(3.0)
-        tree = cKDTree(centres)
+        tree = kdtree(centres)
         pairs = tree.query_pairs(2.0 * radii.max() + min_gap, output_type="ndarray")
         if pairs.size == 0:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
@@ -195,7 +194,7 @@ class Layout:
         """Centre-to-centre distance of each grain to its nearest neighbour (mm)."""
         if self.count < 2:
             return np.full(self.count, np.nan)
-        d, _ = cKDTree(self.centres_mm()).query(self.centres_mm(), k=2)
+        d, _ = kdtree(self.centres_mm()).query(self.centres_mm(), k=2)
         return d[:, 1]
 
     @property

@@ -90,7 +90,13 @@ def cmd_cases_show(args) -> int:
 
 # ---------------------------------------------------------------- measured
 def cmd_measured(args) -> int:
-    rows = load_measured(args.file) if args.file else paper_lab()
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:     # a second mean of one case: said, not fatal
+        warnings.simplefilter("always")
+        rows = load_measured(args.file) if args.file else paper_lab()
+    for w in caught:
+        print(f"dtrs: warning: {w.message}", file=sys.stderr)
     if args.json:
         print(json.dumps([dict(case=r.case, quantity=r.quantity, value=r.value, std=r.std, n=r.n, note=r.note)
                           for r in rows], indent=1))
@@ -98,7 +104,8 @@ def cmd_measured(args) -> int:
     print(f"{'case':28s} {'quantity':22s} {'value':>9s} {'std':>7s} {'n':>4s}  note")
     for r in rows:
         print(f"{r.case:28s} {r.quantity:22s} {r.value:9.4g} {_fmt(r.std, '.3g'):>7s} {_fmt(r.n, 'd'):>4s}  {r.note}")
-    print(f"\n{len(rows)} rows, all valid ({args.file or 'the paper lab data shipped with dtrs'})")
+    print(f"\n{len(rows)} rows, all valid ({args.file or 'the paper lab data shipped with dtrs'})"
+          + (f"; {len(caught)} warning(s) on stderr" if caught else ""))
     return 0
 
 
@@ -311,7 +318,8 @@ def cmd_calibrate(args) -> int:
     from .solvers import solver_api
 
     extra = _solver_options("calibrate", args, [args.solver])
-    report = solver_api(args.solver).calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
+    report = solver_api(args.solver).calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet,
+                                               **extra)
     if args.json:
         print(json.dumps(report, indent=1, default=str))
     else:
@@ -346,7 +354,12 @@ def _out_folder(args) -> None:
     check_out_dir(args.out)
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: commands that need no solver: their parser skips the solvers' own options, so that they start without
+#: importing numba, scikit-fem and the solvers (about 0.8 s of CPU) and answer bad input in well under a second
+SOLVERLESS_COMMANDS = ("cases", "measured", "sweep", "grit", "store")
+
+
+def build_parser(solver_options: bool = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dtrs",
         description="Cross-check DEM and FEM models of metal-matrix diamond segments in three-point bending "
@@ -394,7 +407,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--no-vtk", action="store_true", help="skip the VTK files")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
     p_run.add_argument("--json", action="store_true", help="print the result record as JSON")
-    _add_solver_options("run", p_run)
+    if solver_options:
+        _add_solver_options("run", p_run)
     p_run.set_defaults(func=cmd_run)
 
     p_sweep = sub.add_parser("sweep", help="run many cases on dask.distributed (resumable)",
@@ -448,7 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
     p_cmp.add_argument("--quiet", action="store_true")
     p_cmp.add_argument("--json", action="store_true")
-    _add_solver_options("compare", p_cmp)
+    if solver_options:
+        _add_solver_options("compare", p_cmp)
     p_cmp.set_defaults(func=cmd_compare)
 
     p_grit = sub.add_parser("grit", help="grit-shear check of both solvers over grain orientation (Table 3)",
@@ -491,7 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="levels to calibrate (repeatable; default coarse); a DEM file's other levels are kept")
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
-    _add_solver_options("calibrate", p_cal)
+    if solver_options:
+        _add_solver_options("calibrate", p_cal)
     p_cal.set_defaults(func=cmd_calibrate)
 
     from compare.diagnose.command import add_parser as add_diagnose_parser
@@ -501,7 +517,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(solver_options=False) if argv and argv[0] in SOLVERLESS_COMMANDS else build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "seed", None) is None and args.command == "sweep":
         args.seed = [0]

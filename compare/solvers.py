@@ -38,6 +38,9 @@ class SolverApi(Protocol):
         compare/store.py). A solver may also offer ``run_key(layout, test, resolution, seed, params)``, its own
         key of a run; the store then files the run under it (the DEM: its calibration cache's key)."""
 
+    def shipped_params(self) -> dict:
+        """The solver's shipped (calibrated) parameter document."""
+
     def default_seeds(self, check: str, resolution: str) -> tuple[int, ...]:
         """The seeds the check ``"compare"`` (the bend cross-check) or ``"grit"`` runs at ``resolution``."""
 

@@ -180,8 +180,8 @@ class Store:
         out = []
         if not self.root.is_dir():
             return out
-        for solver_dir in sorted(p for p in self.root.iterdir() if p.is_dir()):
-            for d in sorted(p for p in solver_dir.iterdir() if p.is_dir()):
+        for solver_dir in sorted(p for p in self.root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+            for d in sorted(p for p in solver_dir.iterdir() if p.is_dir() and not p.name.startswith(".")):
                 size = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
                 key = rec = None
                 try:

@@ -18,7 +18,8 @@ from .packing import check_resolution
 from .record import GRAIN_MODELS, TESTS, _check_inputs, _code_hash, run, run_cache_key
 
 __all__ = ["COMPARE_PACKINGS", "GRAIN_MODELS", "SEEDED", "TESTS", "add_cli_options", "calibrate", "cli_options",
-           "code_hash", "default_seeds", "params_hash", "run", "run_cache_key", "run_key", "set_threads"]
+           "code_hash", "default_seeds", "params_hash", "run", "run_cache_key", "run_key", "set_threads",
+           "shipped_params"]
 
 #: a run's numbers depend on its seed: the seed draws the packing
 SEEDED = True
@@ -29,6 +30,7 @@ SEEDED = True
 #: takes about an hour on two threads)
 COMPARE_PACKINGS = {"coarse": 3, "default": 3}
 
+
 def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None,
               fit_ucs=False, packings=None, workers=None, scheduler=None, softening=True) -> dict:
     """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``.
@@ -37,7 +39,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=No
     of them to start from instead of Table 4; ``cache`` keeps every finished run so a rerun resumes;
     ``only="diamond"`` runs just the diamond family's step (Table 2) on levels the file holds;
     ``fit_ucs`` fits the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off by default: at coarse
-    it costs the Table 5 segment a quarter of its strength, docs/dem.md); ``packings`` fits the matrix
+    it costs the Table 5 segment a quarter of its strength, docs/validation-dem.md); ``packings`` fits the matrix
     bar's E and TRS on their mean over that many packings (None: the level's default,
     :data:`dem.calibrate.DEFAULT_PACKINGS`);
     ``workers`` / ``scheduler``: the independent runs on a dask LocalCluster of that many processes or on
@@ -54,6 +56,12 @@ def params_hash(params=None, resolution="coarse") -> str:
     check_resolution(resolution)
     doc, _ = P.load(params, level=resolution)
     return P.params_hash(doc["levels"][resolution])
+
+
+def shipped_params() -> dict:
+    """The shipped parameter file (dem/params/default.json) as it is written, all its levels."""
+    from cases.paramfile import read_params
+    return read_params(None, P.DEFAULT_PATH)[0]
 
 
 def default_seeds(check: str, resolution: str) -> tuple[int, ...]:
@@ -120,8 +128,8 @@ def add_cli_options(command: str, parser) -> list:
             add("--no-cache", action="store_true",
                 help="do not keep finished runs (by default a rerun resumes from them)"),
             add("--packings", type=int, default=None, metavar="N",
-                help=f"fit the matrix bar's E and TRS on the mean over N packings (default: as the shipped "
-                     f"file, {shown})"),
+                help=f"fit the matrix bar's E and TRS on the mean over N packings (default "
+                     f"dem.calibrate.DEFAULT_PACKINGS: {shown})"),
             add("--workers", type=int, default=None, metavar="N",
                 help="run the independent runs (packings, grit packings) side by side on a dask LocalCluster "
                      "of N single-thread processes (default: one process)"),

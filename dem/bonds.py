@@ -30,7 +30,8 @@ moment are incremental, kept in the bond's rotating local frame, which in 2D
 is a scalar each. Sign convention: F_n > 0 is tension. The force on B is
 -F_n n + F_s t with n = (x_B - x_A)/d and t = (-n_y, n_x); torques are
 -F_s r_A - M on A and -F_s r_B + M on B, which makes the work of the pair
-exactly minus the change of its spring energy (see tests/dem/test_energy.py).
+exactly minus the change of its spring energy
+(tests/dem/test_integration.py::test_energy_conserved_without_damping).
 """
 
 from __future__ import annotations
@@ -471,7 +472,7 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, 
     (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass.
 
     The state is written back here, not by :func:`store_bond`: a serial numba loop that calls a
-    function with many array arguments pays their reference counting on every call (docs/dem-speed.md);
+    function with many array arguments pays their reference counting on every call (docs/speed.md);
     the writes are those of :func:`store_bond`, in its order (tests/dem/test_kernels_equivalence.py)."""
     for b in prange(bi.shape[0]):
         i = bi[b]

@@ -8,7 +8,7 @@ cohesive + every candidate contact node's 2 x 2 block), so each assembly is
 one ``np.bincount`` into a fixed CSR array and a Cholesky factorisation can
 reuse its symbolic analysis (ordering, elimination tree) for the whole run.
 
-Backends (``solver=``), measured in ``bench/fem_bench.py`` (docs/fem.md, Speed):
+Backends (``solver=``), measured in ``bench/fem_bench.py`` (docs/speed.md):
 
 - ``pardiso``: MKL PARDISO through pypardiso (wheels: ``pip install dtrs[fast]``),
   as a symmetric positive definite (``mtype = 2``) Cholesky of the upper
@@ -35,7 +35,7 @@ cores unless OPENBLAS_NUM_THREADS says otherwise). On the shared 2-core
 machine those threads spent more time spinning and in futex calls than the
 factorisation itself (3.8 M futex calls for 99 factorisations under strace;
 0.13 s per conc-50 coarse factorisation instead of 0.04-0.05 s with one
-thread): see docs/fem.md, Speed. :func:`solver_threads` caps both, for the
+thread): see docs/speed.md. :func:`solver_threads` caps both, for the
 calling thread and only while CHOLMOD runs (``CHOLMOD_THREADS``, default 1,
 or the environment variable ``DTRS_FEM_SOLVER_THREADS``). CHOLMOD's OpenMP
 regions only copy A into the factor, so their thread count does not change a
@@ -49,6 +49,7 @@ import ctypes
 import importlib
 import os
 import warnings
+import weakref
 
 import numpy as np
 import scipy.sparse as sp
@@ -141,7 +142,7 @@ def solver_threads(n: int | None = None):
     """Run with at most ``n`` threads (default :data:`CHOLMOD_THREADS`) in CHOLMOD's own OpenMP
     regions and in every OpenBLAS loaded (CHOLMOD's, numpy's, scipy's); the settings are restored
     on exit. :meth:`fem.solve.Model.solve_step` runs inside it (capping numpy's and scipy's OpenBLAS
-    as well as CHOLMOD's took conc-50 coarse from 42 s to 20 s beside a DEM job; docs/fem.md).
+    as well as CHOLMOD's took conc-50 coarse from 42 s to 20 s beside a DEM job; docs/speed.md).
 
     CHOLMOD's regions carry an explicit ``num_threads`` clause, which overrides
     ``omp_set_num_threads`` but not dynamic adjustment, whose bound never exceeds nthreads-var: so
@@ -284,11 +285,14 @@ class Solver:
         import pypardiso
 
         if not self._same_pattern(a):
+            self.release()
             rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
             upper = a.indices >= rows
             indptr = np.concatenate(([0], np.cumsum(np.bincount(rows[upper], minlength=a.shape[0])))).astype(np.int32)
             ps = pypardiso.PyPardisoSolver(mtype=2)
             self._analysis = (ps, upper, a.indices[upper].astype(np.int32), indptr)
+            # PARDISO keeps its factor in MKL's memory until phase -1: free it with this Solver
+            self._finalizer = weakref.finalize(self, _pardiso_free, ps)
             ps.set_phase(11)
             mat = sp.csr_matrix((a.data[upper], self._analysis[2], indptr), shape=a.shape)
             with solver_threads():
@@ -303,13 +307,22 @@ class Solver:
             self.fallbacks += 1  # not positive definite (error -4: zero or negative pivot)
             return superlu(a)
 
-        def solve(rhs, mat=mat):
+        def solve(rhs, mat=mat, owner=self):
+            # ``owner`` keeps this Solver (and so PARDISO's factor, freed with it) alive while the solve lives
             ps.set_phase(33)
             with solver_threads():
                 x = ps._call_pardiso(mat, np.asfortranarray(np.asarray(rhs, float).reshape(-1, 1)))
             return x.reshape(np.shape(rhs))
 
         return solve
+
+    def release(self) -> None:
+        """Free a PARDISO factor held in MKL's memory (a no-op for the other backends, whose factors
+        are Python objects)."""
+        fin = getattr(self, "_finalizer", None)
+        if fin is not None:
+            fin()
+            self._finalizer = None
 
     def _qdldl(self, a):
         """QDLDL on the upper triangle (CSC): the first call orders and analyses, later calls with the
@@ -339,6 +352,13 @@ class Solver:
             self.fallbacks += 1
             return superlu(a)
         return fac.solve
+
+
+def _pardiso_free(ps) -> None:
+    try:
+        ps.free_memory(everything=True)
+    except Exception:  # noqa: BLE001 -- at interpreter exit MKL may be gone already
+        pass
 
 
 def superlu(a: sp.csc_matrix):
