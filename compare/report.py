@@ -173,18 +173,21 @@ def plot_dtrs_vs_ltotal(res: SeriesResult, path: Path) -> Path:
     groups = _series_groups(res)
     for ser, names in groups.items():
         for s in res.solvers:
-            xs, ys, lo, hi = [], [], [], []
+            known = {True: ([], [], [], []), False: ([], [], [], [])}   # spread measured (or a point) / not
             for n in names:
                 iv = res.cases[n].solvers[s].d_trs
                 if iv is None:
                     continue
+                xs, ys, lo, hi = known[iv.lo is not None]
                 xs.append(res.cases[n].case.l_total_mm + offset.get(s, 0.0))
                 ys.append(iv.mean)
                 lo.append(iv.mean - (iv.lo if iv.lo is not None else iv.mean))
                 hi.append((iv.hi if iv.hi is not None else iv.mean) - iv.mean)
-            if xs:
-                ax.errorbar(xs, ys, yerr=[lo, hi], fmt=marker_of.get(ser, "o"), color=COLOURS.get(s), ms=5,
-                            capsize=3, lw=1, label=f"{s}: {ser}")
+            for measured, (xs, ys, lo, hi) in known.items():
+                if xs:
+                    ax.errorbar(xs, ys, yerr=[lo, hi], fmt=marker_of.get(ser, "o"), color=COLOURS.get(s), ms=5,
+                                capsize=3, lw=1, mfc=None if measured else "none",
+                                label=f"{s}: {ser}" + ("" if measured else " (one layout: spread not measured)"))
     px, py, lx, ly = [], [], [], []
     for n, cr in res.cases.items():
         if "pfc2d_d_trs_pct" in cr.paper:
@@ -199,7 +202,8 @@ def plot_dtrs_vs_ltotal(res: SeriesResult, path: Path) -> Path:
         ax.plot(lx, ly, "*", color=COLOURS["lab"], ms=12, label="lab (Table 5)")
     ax.set_xlabel("L_total (mm, hexagon perimeters)")
     ax.set_ylabel("D_TRS (%)")
-    ax.set_title(f"D_TRS against L_total, {res.resolution}; bars: 95 % intervals", fontsize=10)
+    ax.set_title(f"D_TRS against L_total, {res.resolution}; bars: 95 % intervals; open: spread not measured",
+                 fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
@@ -262,15 +266,30 @@ def render_damage(folder: str | Path, solver: str, rec, path: Path) -> Path | No
 
     pv.OFF_SCREEN = True
     mesh = pv.read(file)
-    pl = pv.Plotter(off_screen=True, window_size=(1400, 420))
+    pl = pv.Plotter(off_screen=True, window_size=(1600, 480))
+    # the colour scale runs to the frame's largest damage (at the peak it is local and often far below 1)
+    top = float(np.max(mesh["damage"])) if mesh["damage"].size else 0.0
+    clim = (0.0, max(top, 1e-6))
     if solver == "fem":
-        pl.add_mesh(mesh, scalars="damage", cmap="inferno", clim=(0, 1), show_edges=False,
-                    scalar_bar_args={"title": "FEM damage"})
+        pl.add_mesh(mesh, scalars="damage", cmap="hot_r", clim=clim, show_edges=False,
+                    scalar_bar_args={"title": f"FEM matrix damage (max {top:.2g})", "position_x": 0.05,
+                                     "width": 0.4})
+        if "grain" in mesh.cell_data and np.any(mesh["grain"] >= 0):
+            grains = mesh.threshold(-0.5, scalars="grain")   # the diamonds (grain index >= 0), drawn over
+            pl.add_mesh(grains, color="#4a6fa5", show_edges=False)
+        if "interface_damage" in mesh.point_data and np.any(mesh["interface_damage"] > 0):
+            # the cohesive interfaces' damage at their nodes (before the peak the diamonds debond first)
+            hit = mesh["interface_damage"] > 0
+            itf = pv.PolyData(mesh.points[hit])
+            itf["interface damage"] = mesh["interface_damage"][hit]
+            pl.add_mesh(itf, scalars="interface damage", cmap="cool", clim=(0, 1), point_size=4,
+                        render_points_as_spheres=True,
+                        scalar_bar_args={"title": "interface damage", "position_x": 0.55, "width": 0.4})
     else:
-        pl.add_mesh(mesh, scalars="damage", cmap="inferno", clim=(0, 1), point_size=3,
-                    render_points_as_spheres=True, scalar_bar_args={"title": "DEM broken-bond share"})
+        pl.add_mesh(mesh, scalars="damage", cmap="hot_r", clim=clim, point_size=3,
+                    render_points_as_spheres=True, scalar_bar_args={"title": f"DEM broken-bond share (max {top:.2g})"})
     pl.view_xy()
-    pl.camera.zoom(1.3)
+    pl.camera.zoom(2.2)
     pl.add_text(f"{solver} {rec.case}: frame at {t:.4g} {'mm' if solver == 'fem' else 's'} (peak)", font_size=9)
     path.parent.mkdir(parents=True, exist_ok=True)
     pl.screenshot(str(path))
