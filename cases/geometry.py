@@ -11,6 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def kdtree(points):
+    """``scipy.spatial.cKDTree(points)``, scipy imported on first use: a command that refuses its input before
+    building a layout starts without it (about a third of the CPU time of ``dtrs cases show``)."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points)
+
+
 def hexagon_vertices(x_mm, y_mm, size_mm, angle_deg) -> np.ndarray:
     """(N, 6, 2) vertices of hexagons given centres, sizes across flats, rotations."""
     x = np.atleast_1d(np.asarray(x_mm, dtype=float))
@@ -68,3 +76,35 @@ def surface_gaps(vertices: np.ndarray, length_mm: float, height_mm: float) -> np
     x, y = v[..., 0], v[..., 1]
     return np.minimum.reduce([x.min(axis=1), (length_mm - x).min(axis=1),
                               y.min(axis=1), (height_mm - y).min(axis=1)])
+
+
+class HexagonIndex:
+    """Which hexagon holds a point, through a k-d tree of the centres (scipy.spatial.cKDTree): each query
+    tests only the hexagons whose circumcircle can reach the point, so n points against N grains cost
+    about (n + N) log N, not n N."""
+
+    def __init__(self, vertices: np.ndarray):
+        self.vertices = np.asarray(vertices, dtype=float).reshape(-1, 6, 2)
+        self.centres = self.vertices.mean(axis=1)
+        self.reach = float(np.linalg.norm(self.vertices - self.centres[:, None, :], axis=2).max()) \
+            if len(self.vertices) else 0.0
+        self.tree = kdtree(self.centres) if len(self.vertices) else None
+
+    def containing(self, points, tol: float = 1e-12) -> np.ndarray:
+        """For each point (n, 2), the index of a hexagon holding it strictly inside (every edge's cross
+        product > ``tol``, counter-clockwise vertices), or -1."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        out = np.full(len(pts), -1, dtype=np.int64)
+        if self.tree is None or len(pts) == 0:
+            return out
+        for k, near in enumerate(self.tree.query_ball_point(pts, self.reach * (1 + 1e-9) + tol)):
+            if not near:
+                continue
+            poly = self.vertices[near]                      # (m, 6, 2)
+            d = np.roll(poly, -1, axis=1) - poly
+            r = pts[k] - poly
+            inside = np.all(d[..., 0] * r[..., 1] - d[..., 1] * r[..., 0] > tol, axis=1)
+            hit = np.flatnonzero(inside)
+            if hit.size:
+                out[k] = near[int(hit[0])]
+        return out

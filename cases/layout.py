@@ -8,7 +8,7 @@ in a 30 x 6 mm section).
 Total contact length L_total: the code reports the true perimeter of the
 across-flats hexagons, sum 2 sqrt(3) d (``l_total_mm``), and beside it the
 circle convention sum pi d (``l_total_circle_mm``) that the paper's figures
-are close to (within about 4 %; see docs/cases.md).
+are close to (within about 4 %; see docs/user-guide.md).
 """
 
 from __future__ import annotations
@@ -19,17 +19,23 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .errors import LayoutError
-from .geometry import hexagon_vertices, polygon_gaps, surface_gaps
-from .grain import Grain
+from .geometry import hexagon_vertices, kdtree, polygon_gaps, surface_gaps
+from .grain import MAX_ANGLE_DEG, MIN_GRAIN_SIZE_UM, Grain  # noqa: F401  (the bounds, re-exported)
 from .specimen import Specimen
 
 #: area (volume) fraction of diamond at 100 % concentration
 FRACTION_AT_100_PCT = 0.25
 DEFAULT_SURFACE_GAP_MM = 0.05
 DEFAULT_GRAIN_GAP_MM = 0.05
+
+#: the most grains a layout may hold: 5.8 x the largest model the paper ran (172 grains, conc-100); the FEM
+#: meshes every boundary and the DEM clusters every grain, so a count far beyond is a typo, not a study
+MAX_GRAINS = 1000
+#: random sequential addition of equal discs jams at an area fraction of 0.547 (Feder 1980, J. Theor. Biol.
+#: 87:237); the random and mix generators refuse a request above it (gaps included) instead of trying for long
+RSA_JAMMING_FRACTION = 0.547
 
 
 def concentration_to_area_fraction(conc_pct: float) -> float:
@@ -41,9 +47,13 @@ def area_fraction_to_concentration(fraction: float) -> float:
 
 
 def grain_count_for_concentration(conc_pct: float, size_um: float, specimen: Specimen) -> int:
-    """Number of grains of one size that gives the concentration (rounded)."""
+    """Number of grains of one size that gives the concentration (rounded); LayoutError beyond MAX_GRAINS."""
     grain_area = 0.5 * math.sqrt(3.0) * (size_um * 1e-3) ** 2
-    return int(round(concentration_to_area_fraction(conc_pct) * specimen.area_mm2 / grain_area))
+    exact = concentration_to_area_fraction(conc_pct) * specimen.area_mm2 / grain_area
+    if not exact <= MAX_GRAINS + 0.5:
+        raise LayoutError(f"conc_pct = {conc_pct:g} with size_um = {size_um:g} asks for {exact:.4g} grains; allowed "
+                          f"at most MAX_GRAINS = {MAX_GRAINS} (a larger size_um or a lower conc_pct)")
+    return int(round(exact))
 
 
 @dataclass(frozen=True)
@@ -73,6 +83,11 @@ class Layout:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise LayoutError(f"Layout.{name} = {value!r}: must be a finite number >= 0 (mm)")
+            if value >= min(self.specimen.length_mm, self.specimen.height_mm) / 2:
+                raise LayoutError(f"Layout.{name} = {value!r} mm: allowed below half the specimen's height "
+                                  f"({min(self.specimen.length_mm, self.specimen.height_mm) / 2:g} mm)")
+        if len(self.grains) > MAX_GRAINS:
+            raise LayoutError(f"Layout: {len(self.grains)} grains; allowed at most MAX_GRAINS = {MAX_GRAINS}")
         self._validate()
 
     # ------------------------------------------------------------------ checks
@@ -94,7 +109,7 @@ class Layout:
                 )
         else:
             gaps = surface_gaps(verts, sp.length_mm, sp.height_mm)
-            bad = np.flatnonzero(gaps < self.surface_gap_mm - 1e-9)
+            bad = np.flatnonzero(~(gaps >= self.surface_gap_mm - 1e-9))
             if bad.size:
                 i = int(bad[0])
                 g = self.grains[i]
@@ -118,7 +133,7 @@ class Layout:
         """Pairs of grains closer than min_gap, with their gaps (-1 where overlapping)."""
         centres = self.centres_mm()
         radii = self.sizes_mm() / math.sqrt(3.0)
-        tree = cKDTree(centres)
+        tree = kdtree(centres)
         pairs = tree.query_pairs(2.0 * radii.max() + min_gap, output_type="ndarray")
         if pairs.size == 0:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
@@ -127,7 +142,7 @@ class Layout:
         near = d < radii[i] + radii[j] + min_gap
         i, j = i[near], j[near]
         gaps = polygon_gaps(verts[i], verts[j])
-        close = gaps < min_gap - 1e-9
+        close = ~(gaps >= min_gap - 1e-9)
         return i[close], j[close], gaps[close]
 
     # ------------------------------------------------------------ arrays (mm)
@@ -179,7 +194,7 @@ class Layout:
         """Centre-to-centre distance of each grain to its nearest neighbour (mm)."""
         if self.count < 2:
             return np.full(self.count, np.nan)
-        d, _ = cKDTree(self.centres_mm()).query(self.centres_mm(), k=2)
+        d, _ = kdtree(self.centres_mm()).query(self.centres_mm(), k=2)
         return d[:, 1]
 
     @property
@@ -241,6 +256,18 @@ class Layout:
             name=data.get("name"),
             spec=data.get("spec"),
         )
+
+    def check_resolvable(self, min_size_mm: float, who: str) -> None:
+        """Refuse grains smaller across flats than ``min_size_mm``: what a solver's level can resolve (one
+        DEM disc across, one FEM element at a grain). ``who`` names the solver and level in the message."""
+        if not self.grains:
+            return
+        sizes = self.sizes_mm()
+        i = int(np.argmin(sizes))
+        if sizes[i] < min_size_mm:
+            raise LayoutError(f"grain {i} at ({self.grains[i].x_mm:.4g}, {self.grains[i].y_mm:.4g}) mm: size_um = "
+                              f"{self.grains[i].size_um:g}; {who} resolves grains of at least {min_size_mm * 1e3:g} um "
+                              f"across flats (use a finer resolution or larger grains)")
 
     def content_hash(self) -> str:
         """sha256 of the geometry (specimen and grains, not the name), for result records."""

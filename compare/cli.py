@@ -8,7 +8,11 @@
     dtrs calibrate SOLVER --out F   run a solver's calibration, write its parameter file
     dtrs compare [CASE]             DEM and FEM on one case and the matrix, beside the paper
                                     (and on the grit-shear tests of Table 3, over orientation)
+    dtrs compare SERIES|paper ...   the paper's series in both solvers: D_TRS trends, a verdict
+                                    per claim, report.md / report.html / agreement.json
+    dtrs store ls|gc                the result store of both solvers: list, delete stale runs
     dtrs grit                       DEM and FEM grit shear at H = 230/280 um over orientation
+    dtrs diagnose MEASURED.csv      what the model gets wrong, its cause, the gain (compare/diagnose)
 
 Every subcommand takes --help; --json prints machine-readable output.
 A bad case name, spec or file exits with status 2 and a message that names
@@ -86,7 +90,13 @@ def cmd_cases_show(args) -> int:
 
 # ---------------------------------------------------------------- measured
 def cmd_measured(args) -> int:
-    rows = load_measured(args.file) if args.file else paper_lab()
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:     # a second mean of one case: said, not fatal
+        warnings.simplefilter("always")
+        rows = load_measured(args.file) if args.file else paper_lab()
+    for w in caught:
+        print(f"dtrs: warning: {w.message}", file=sys.stderr)
     if args.json:
         print(json.dumps([dict(case=r.case, quantity=r.quantity, value=r.value, std=r.std, n=r.n, note=r.note)
                           for r in rows], indent=1))
@@ -94,30 +104,41 @@ def cmd_measured(args) -> int:
     print(f"{'case':28s} {'quantity':22s} {'value':>9s} {'std':>7s} {'n':>4s}  note")
     for r in rows:
         print(f"{r.case:28s} {r.quantity:22s} {r.value:9.4g} {_fmt(r.std, '.3g'):>7s} {_fmt(r.n, 'd'):>4s}  {r.note}")
-    print(f"\n{len(rows)} rows, all valid ({args.file or 'the paper lab data shipped with dtrs'})")
+    print(f"\n{len(rows)} rows, all valid ({args.file or 'the paper lab data shipped with dtrs'})"
+          + (f"; {len(caught)} warning(s) on stderr" if caught else ""))
     return 0
 
 
 # --------------------------------------------------------------------- run
-def _set_dem_threads(threads) -> None:
-    """``--threads N``: the DEM's numba threads (dem.engine.threads_for reads DTRS_DEM_THREADS). Set before
-    dem is imported, so that the OpenMP wait policy follows (dem/__init__.py: two threads spin)."""
-    if threads is None:
-        return
-    if threads < 1:
-        raise ValueError(f"--threads = {threads}: allowed an integer >= 1")
-    cores = os.cpu_count() or 1
-    if threads > cores:
-        raise ValueError(f"--threads = {threads}: allowed 1 .. {cores} (the cores of this machine)")
-    if "dem" in sys.modules and threads > 1 and os.environ.get("OMP_WAIT_POLICY", "").upper() != "ACTIVE":
-        print("dtrs: dem was imported before --threads was read; its threads will sleep between parallel "
-              "regions (slower)", file=sys.stderr)
-    os.environ["DTRS_DEM_THREADS"] = str(threads)
+def _solver_options(command: str, args, chosen) -> dict:
+    """The keyword arguments the chosen solvers make of their own options of ``command`` (each solver
+    declares and checks its own: compare.solvers); an option of a solver not chosen is refused."""
+    from .solvers import solver_api
+
+    for name, actions in args.solver_actions.items():
+        given = [a.option_strings[0] for a in actions if getattr(args, a.dest) != a.default]
+        if name not in chosen and given:
+            raise ValueError(f"{' / '.join(given)}: {name.upper()} options; solver = "
+                             f"{', '.join(map(repr, chosen))} does not take them (allowed with {name!r})")
+    options = {}
+    for name in chosen:
+        options.update(solver_api(name).cli_options(command, args))
+    return options
+
+
+def _add_solver_options(command: str, parser: argparse.ArgumentParser) -> None:
+    """Each solver's own options of ``command``, declared by the solver, in a group of their own."""
+    from .solvers import SOLVERS, solver_api
+
+    actions = {name: solver_api(name).add_cli_options(command, parser.add_argument_group(f"{name} options"))
+               for name in SOLVERS}
+    parser.set_defaults(solver_actions=actions)
 
 
 def cmd_run(args) -> int:
-    _set_dem_threads(getattr(args, "threads", None))
     from .runner import run_case
+
+    _solver_options("run", args, [args.solver])
 
     out = args.out
     rec, reused = run_case(args.case, args.solver, test=args.test, resolution=args.resolution, seed=args.seed,
@@ -142,6 +163,7 @@ def cmd_run(args) -> int:
 def cmd_sweep(args) -> int:
     from .sweep import sweep
 
+    _out_folder(args)
     items = sweep(args.cases, args.solver, args.out, test=args.test, resolution=args.resolution,
                   seeds=tuple(args.seed), workers=args.workers, scheduler=args.scheduler, force=args.force,
                   progress=not args.quiet)
@@ -158,21 +180,79 @@ def cmd_sweep(args) -> int:
     return 1 if any(it.status == "failed" for it in items) else 0
 
 
-#: DEM packings of ``dtrs compare`` by level: the matrix bar's TRS scatters by +-27 % between packings at
-#: coarse and +-26 % at default (its modulus by 1.9 %; docs/dem.md, Results per level), so both run three, as
-#: their calibrations do; fine one (a fine bend takes about an hour on two threads)
-COMPARE_PACKINGS = {"coarse": 3, "default": 3}
+def _is_series_request(args) -> bool:
+    """A series compare: a series name or 'paper', several names, --layout-seeds, or a drawn layout kind
+    without a seed; else today's one-case cross-check."""
+    from cases import parse_spec
+
+    from .series import PAPER_SERIES, RANDOM_KINDS
+
+    if len(args.case) != 1 or args.layout_seeds is not None:
+        return True
+    name = args.case[0]
+    if name == "paper" or name in PAPER_SERIES:
+        return True
+    if ":" in name:
+        spec = parse_spec(name)
+        return spec.kind in RANDOM_KINDS and "seed" not in spec.params
+    return False
+
+
+def cmd_compare_series(args, solvers, packings) -> int:
+    from .report import summary_table, write_report, write_results_md
+    from .series import expand, run_series
+    from .store import store_root
+
+    layout_seeds = 3 if args.layout_seeds is None else args.layout_seeds
+    expand(args.case, layout_seeds=layout_seeds, packings=packings)   # bad names fail here, before any run
+    params = {}
+    for item in args.params or ():
+        name, eq, path = item.partition("=")
+        if not eq or name not in solvers or not path:
+            raise ValueError(f"--params {item!r}: allowed SOLVER=FILE with SOLVER one of {list(solvers)}")
+        if not os.path.isfile(path):
+            raise ValueError(f"--params {item!r}: no such file {path!r}")
+        params[name] = path
+    res = run_series(args.case, solvers=solvers, resolution=args.resolution, out=args.out,
+                     layout_seeds=layout_seeds, packings=packings, workers=args.workers, scheduler=args.scheduler,
+                     force=args.force, progress=not args.quiet, compute=not args.stored_only, params=params)
+    paths = write_report(res, args.out)
+    agr = json.loads(paths["agreement"].read_text())
+    if args.results_md:
+        command = ("PYTHONPATH=$PWD python -m compare.cli compare " + " ".join(args.case)
+                   + "".join(f" --params {s}={p}" for s, p in params.items())
+                   + f" --resolution {args.resolution} --layout-seeds {layout_seeds}"
+                   + (f" --packings {packings}" if "dem" in solvers else "")
+                   + "".join(f" --solver {s}" for s in (args.solver or ())) + f" --out {args.out}"
+                   + f" --results-md {args.results_md}")
+        write_results_md(agr, {k: v for k, v in paths.items() if k not in ("agreement", "md", "html")},
+                         args.results_md, args.out, command=command)
+    if args.json:
+        print(json.dumps(agr, indent=1))
+    else:
+        print(summary_table(agr))
+        print(f"\nreport: {paths['md']}, {paths['html']}, {paths['agreement']}"
+              + (f"; {args.results_md}" if args.results_md else "") + f"; runs in the store {store_root(args.out)}")
+    return 1 if agr["failures"] else 0
 
 
 def cmd_compare(args) -> int:
     from .crosscheck import crosscheck, format_crosscheck
 
+    _out_folder(args)
     solvers = tuple(args.solver or ("dem", "fem"))
-    packings = args.packings if args.packings is not None else COMPARE_PACKINGS.get(args.resolution, 1)
-    if packings < 1:
-        raise ValueError(f"--packings = {packings}: allowed an integer >= 1")
+    options = _solver_options("compare", args, solvers)
+    packings = len(options.get("seeds", (0,)))
+    if not args.case:
+        args.case = ["verify-30-40-c50"]
+    if _is_series_request(args):
+        return cmd_compare_series(args, solvers, packings)
+    if args.results_md or args.scheduler or args.force or args.stored_only or args.params:
+        raise ValueError("--results-md / --scheduler / --force / --stored-only / --params: series options (a series "
+                         "name, 'paper', several cases or --layout-seeds); the one-case cross-check does not take them")
+    args.case = args.case[0]
     c = crosscheck(args.case, resolution=args.resolution, out_root=args.out, solvers=solvers,
-                   workers=args.workers, progress=not args.quiet, seeds=tuple(range(packings)))
+                   workers=args.workers, progress=not args.quiet, **options)
     g = None
     if args.grit:
         from .grit import grit_check
@@ -197,6 +277,7 @@ def cmd_compare(args) -> int:
 def cmd_grit(args) -> int:
     from .grit import format_grit, grit_check
 
+    _out_folder(args)
     g = grit_check(solvers=tuple(args.solver or ("dem", "fem")), resolution=args.resolution, out_root=args.out,
                    workers=args.workers, progress=not args.quiet)
     if args.json:
@@ -207,22 +288,38 @@ def cmd_grit(args) -> int:
     return 1 if g.failures else 0
 
 
-def cmd_calibrate(args) -> int:
-    from .runner import solver_api
+def cmd_store(args) -> int:
+    from dataclasses import asdict
 
-    api = solver_api(args.solver)
-    extra = {}
-    if args.solver == "dem":
-        extra = {"start_from": args.start_from, "cache": not args.no_cache,
-                 "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs,
-                 "packings": args.packings, "workers": args.workers, "scheduler": args.scheduler}
-    elif (args.start_from is not None or args.no_cache or args.diamond_only or args.fit_ucs or args.packings is not None
-          or args.workers is not None or args.scheduler is not None):
-        raise ValueError(f"--start-from / --no-cache / --diamond-only / --fit-ucs / --packings / --workers / "
-                         f"--scheduler: DEM calibration options; "
-                         f"solver = {args.solver!r} "
-                         f"does not take them (allowed with 'dem')")
-    report = api.calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet, **extra)
+    from .store import Store
+
+    store = Store.at(args.out)
+    if args.store_command == "ls":
+        rows = store.entries()
+    else:
+        rows = store.gc(dry_run=args.dry_run, unfinished=args.unfinished)
+    if args.json:
+        print(json.dumps([asdict(e) for e in rows], indent=1))
+        return 0
+    print(f"store {store.root}")
+    print(f"{'solver':6s} {'res':7s} {'seed':>4s} {'state':9s} {'TRS MPa':>8s} {'wall s':>7s} {'MB':>6s}  case")
+    for e in rows:
+        state = ("stale" if e.current is False else "finished" if e.finished else "unfinished")
+        print(f"{e.solver:6s} {e.resolution:7s} {_fmt(e.seed, 'd'):>4s} {state:9s} {_fmt(e.trs_mpa):>8s} "
+              f"{_fmt(e.wall_s):>7s} {e.bytes / 1e6:6.1f}  {e.case}")
+    if args.store_command == "gc":
+        print(f"{len(rows)} entries {'would be ' if args.dry_run else ''}deleted")
+    else:
+        print(f"{len(rows)} entries, {sum(e.bytes for e in rows) / 1e6:.1f} MB")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from .solvers import solver_api
+
+    extra = _solver_options("calibrate", args, [args.solver])
+    report = solver_api(args.solver).calibrate(args.out, resolutions=tuple(args.resolution), progress=not args.quiet,
+                                               **extra)
     if args.json:
         print(json.dumps(report, indent=1, default=str))
     else:
@@ -232,7 +329,37 @@ def cmd_calibrate(args) -> int:
 
 
 # ------------------------------------------------------------------ parser
-def build_parser() -> argparse.ArgumentParser:
+#: the most local worker processes a command may start: more than the cores only queue behind each other
+MAX_WORKERS_PER_CORE = 4
+
+
+def _workers(text: str) -> int:
+    """``--workers N``: an integer 1 .. 4 x the cores (0 and negative numbers are refused, not read as 1)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; allowed 1 .. "
+                                         f"{MAX_WORKERS_PER_CORE * (os.cpu_count() or 1)}") from None
+    top = MAX_WORKERS_PER_CORE * (os.cpu_count() or 1)
+    if not 1 <= n <= top:
+        raise argparse.ArgumentTypeError(f"{n}: allowed 1 .. {top} ({MAX_WORKERS_PER_CORE} x the "
+                                         f"{os.cpu_count() or 1} cores of this machine)")
+    return n
+
+
+def _out_folder(args) -> None:
+    """Refuse an --out that is (or lies under) a file, before any work."""
+    from cases.outdir import check_out_dir
+
+    check_out_dir(args.out)
+
+
+#: commands that need no solver: their parser skips the solvers' own options, so that they start without
+#: importing numba, scikit-fem and the solvers (about 0.8 s of CPU) and answer bad input in well under a second
+SOLVERLESS_COMMANDS = ("cases", "measured", "sweep", "grit", "store")
+
+
+def build_parser(solver_options: bool = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dtrs",
         description="Cross-check DEM and FEM models of metal-matrix diamond segments in three-point bending "
@@ -278,11 +405,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p_run.add_argument("--force", action="store_true", help="recompute even if a finished result exists")
     p_run.add_argument("--no-vtk", action="store_true", help="skip the VTK files")
-    p_run.add_argument("--threads", type=int, default=None, metavar="N",
-                       help="DEM threads (default 1, or DTRS_DEM_THREADS); 2 pays off only on an otherwise "
-                            "idle machine (coarse segment bend 44 s on one thread, 31 s on two)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
     p_run.add_argument("--json", action="store_true", help="print the result record as JSON")
+    if solver_options:
+        _add_solver_options("run", p_run)
     p_run.set_defaults(func=cmd_run)
 
     p_sweep = sub.add_parser("sweep", help="run many cases on dask.distributed (resumable)",
@@ -296,7 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_sweep.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_sweep.add_argument("--seed", type=int, action="append", default=None, help="repeatable; default 0")
     p_sweep.add_argument("--out", metavar="DIR", required=True)
-    p_sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
+    p_sweep.add_argument("--workers", type=_workers, default=None, help="local worker processes (default 1)")
     p_sweep.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler to use instead of a local cluster")
     p_sweep.add_argument("--force", action="store_true")
     p_sweep.add_argument("--quiet", action="store_true")
@@ -309,20 +435,35 @@ def build_parser() -> argparse.ArgumentParser:
                                        "with the distance between their crack paths and the grains both debonded. "
                                        "Writes crosscheck.json, crosscheck.png and every run's result.json/VTK "
                                        "under --out; a rerun reuses finished runs.")
-    p_cmp.add_argument("case", nargs="?", default="verify-30-40-c50", metavar="CASE|SPEC",
-                       help="default: verify-30-40-c50 (the paper's Table 5 segment)")
+    p_cmp.add_argument("case", nargs="*", metavar="SERIES|CASE|SPEC",
+                       help="default: verify-30-40-c50 (the paper's Table 5 segment). A series (concentration, size, "
+                            "mix, distribution, rows, random), 'paper' (all six and the Table 5 segment), several "
+                            "names, or --layout-seeds run the series compare: every case with both solvers (random "
+                            "layouts as an ensemble of layout seeds), agreement.json, report.md, report.html and a "
+                            "verdict per claim of the paper under --out; runs in the result store (dtrs store)")
     p_cmp.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_cmp.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_cmp.add_argument("--out", metavar="DIR", default="out/compare", help="default: out/compare")
-    p_cmp.add_argument("--packings", type=int, default=None, metavar="N",
-                       help="run the DEM on N packings (seeds 0 .. N-1) and report means and their spread; "
-                            "the FEM runs once. Default 3 at coarse and default (one packing is one draw: the "
-                            "matrix bar's TRS scatters by about +-26 %% between packings), 1 at fine")
-    p_cmp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p_cmp.add_argument("--workers", type=_workers, default=2, help="local worker processes (default 2)")
+    p_cmp.add_argument("--layout-seeds", type=int, default=None, metavar="M",
+                       help="series: layouts per random case (its own seed and the next M - 1; default 3); the "
+                            "random series runs max(6, M)")
+    p_cmp.add_argument("--scheduler", metavar="ADDRESS", help="series: the dask scheduler to run on instead of a "
+                                                             "local cluster of --workers processes")
+    p_cmp.add_argument("--force", action="store_true", help="series: recompute runs the store already holds")
+    p_cmp.add_argument("--results-md", metavar="FILE",
+                       help="series: also write FILE (docs/results.md) from the report")
+    p_cmp.add_argument("--params", action="append", metavar="SOLVER=FILE",
+                       help="series: a solver's parameter file instead of its shipped one (repeatable), e.g. "
+                            "fem=l0125.json to vary the FEM's nonlocal length; the store keys runs on its content")
+    p_cmp.add_argument("--stored-only", action="store_true",
+                       help="series: run nothing; report from the runs the store holds and list the rest as not run")
     p_cmp.add_argument("--no-grit", dest="grit", action="store_false",
                        help="skip the single-grit shear check (Table 3, six orientations at H = 230 and 280 um)")
     p_cmp.add_argument("--quiet", action="store_true")
     p_cmp.add_argument("--json", action="store_true")
+    if solver_options:
+        _add_solver_options("compare", p_cmp)
     p_cmp.set_defaults(func=cmd_compare)
 
     p_grit = sub.add_parser("grit", help="grit-shear check of both solvers over grain orientation (Table 3)",
@@ -333,10 +474,28 @@ def build_parser() -> argparse.ArgumentParser:
     p_grit.add_argument("--resolution", choices=RESOLUTIONS, default="coarse")
     p_grit.add_argument("--solver", choices=SOLVERS, action="append", help="default: both")
     p_grit.add_argument("--out", metavar="DIR", default="out/grit", help="default: out/grit")
-    p_grit.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p_grit.add_argument("--workers", type=_workers, default=2, help="local worker processes (default 2)")
     p_grit.add_argument("--quiet", action="store_true")
     p_grit.add_argument("--json", action="store_true")
     p_grit.set_defaults(func=cmd_grit)
+
+    p_store = sub.add_parser("store", help="the result store: list or clean up finished runs",
+                             description="The one result store of both solvers (compare/store.py): $DTRS_STORE when "
+                                         "set, else OUT/store under --out. 'ls' lists its runs (stale: made by other "
+                                         "code than the current), 'gc' deletes the stale ones (and with "
+                                         "--unfinished, folders of runs that never finished).")
+    store_sub = p_store.add_subparsers(dest="store_command", metavar="ls|gc", required=True)
+    for nm, hp in (("ls", "list the stored runs"), ("gc", "delete stale runs")):
+        ps = store_sub.add_parser(nm, help=hp)
+        ps.add_argument("--out", metavar="DIR", default="out/compare",
+                        help="the output tree whose store to use (default out/compare); ignored when DTRS_STORE is set")
+        ps.add_argument("--json", action="store_true")
+        if nm == "gc":
+            ps.add_argument("--dry-run", action="store_true", help="list what would be deleted")
+            ps.add_argument("--unfinished", action="store_true",
+                            help="also delete folders without a finished record (a killed run's checkpoint, or a "
+                                 "run in progress)")
+        ps.set_defaults(func=cmd_store)
 
     p_cal = sub.add_parser("calibrate", help="run a solver's calibration and write its parameter file",
                            description="Calibrate a solver against the paper's lab data (Tables 1-3) and write "
@@ -345,37 +504,30 @@ def build_parser() -> argparse.ArgumentParser:
     p_cal.add_argument("--out", metavar="FILE", required=True, help="parameter file to write")
     p_cal.add_argument("--resolution", choices=RESOLUTIONS, action="append", default=None,
                        help="levels to calibrate (repeatable; default coarse); a DEM file's other levels are kept")
-    p_cal.add_argument("--start-from", metavar="LEVEL", choices=RESOLUTIONS, default=None,
-                       help="dem: start from this level of --out instead of Table 4 (e.g. coarse for default)")
-    p_cal.add_argument("--diamond-only", action="store_true",
-                       help="dem: run only the diamond family's step (Table 2) on the levels --out holds")
-    p_cal.add_argument("--fit-ucs", action="store_true",
-                       help="dem: fit the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off: UCS reported)")
-    p_cal.add_argument("--no-cache", action="store_true",
-                       help="dem: do not keep finished runs (by default a rerun resumes from them)")
-    p_cal.add_argument("--packings", type=int, default=None, metavar="N",
-                       help="dem: fit the matrix bar's E and TRS on the mean over N packings (default: as the "
-                            "shipped file, 3 at coarse, 1 at default and fine)")
-    p_cal.add_argument("--workers", type=int, default=None, metavar="N",
-                       help="dem: run the independent runs (packings, grit packings) side by side on a dask "
-                            "LocalCluster of N single-thread processes (default: one process)")
-    p_cal.add_argument("--scheduler", default=None, metavar="ADDR",
-                       help="dem: ... or on the dask cluster at ADDR (e.g. tcp://10.0.0.5:8786)")
     p_cal.add_argument("--quiet", action="store_true")
     p_cal.add_argument("--json", action="store_true")
+    if solver_options:
+        _add_solver_options("calibrate", p_cal)
     p_cal.set_defaults(func=cmd_calibrate)
+
+    from compare.diagnose.command import add_parser as add_diagnose_parser
+
+    add_diagnose_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(solver_options=False) if argv and argv[0] in SOLVERLESS_COMMANDS else build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "seed", None) is None and args.command == "sweep":
         args.seed = [0]
     if getattr(args, "resolution", None) is None and args.command == "calibrate":
         args.resolution = ["coarse"]
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()              # a closed pipe shows here, inside the handlers below
+        return code
     except (CasesError, ValueError) as exc:  # bad input, caught before expensive work
         if os.environ.get("DTRS_DEBUG"):
             raise
@@ -389,9 +541,33 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         if os.environ.get("DTRS_DEBUG"):
             raise
-        print("dtrs: interrupted. Finished results are kept; a DEM run in progress saved a checkpoint at most "
-              "5 minutes old (DTRS_CHECKPOINT_S): rerun the same command to go on from there.", file=sys.stderr)
+        print(_interrupt_message(args), file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (``dtrs cases show ... | head``): no traceback, and none at exit either
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141                      # 128 + SIGPIPE, what a shell reports for a writer killed by it
+
+
+def _interrupt_message(args) -> str:
+    """What an interrupt leaves, for the command that was running: only a DEM run keeps a checkpoint."""
+    solvers = getattr(args, "solver", None)
+    solvers = [solvers] if isinstance(solvers, str) else list(solvers or ())
+    if args.command in ("compare", "grit") and not solvers:
+        solvers = ["dem", "fem"]
+    if args.command == "calibrate":
+        solvers = [args.solver]
+    text = "dtrs: interrupted. Finished results are kept (each run's folder holds its complete old or new set); "
+    if "dem" in solvers:
+        text += ("a DEM run in progress saved a checkpoint at most 5 minutes old (DTRS_CHECKPOINT_S)"
+                 + ("; an FEM run in progress is lost (the FEM keeps no checkpoint)" if "fem" in solvers else "")
+                 + ": rerun the same command to go on from there.")
+    elif "fem" in solvers:
+        text += "an FEM run in progress is lost (the FEM keeps no checkpoint): rerun the same command to compute it."
+    else:
+        text += "rerun the same command to go on."
+    return text
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -17,7 +17,17 @@ from pathlib import Path
 
 from cases import SERIES, check_case_or_spec
 
-from .runner import check_run_args, run_case, solver_api
+from .runner import check_run_args, run_case
+from .solvers import solver_api
+
+
+def local_cluster(workers: int, root, processes: bool = True):
+    """A dask LocalCluster of ``workers`` single-thread workers whose scratch space is ``root/.dask-scratch``:
+    inside the command's output tree, not the system's temp folder (docs/reliability.md)."""
+    from dask.distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=None,
+                        local_directory=str(Path(root) / ".dask-scratch"))
 
 
 @dataclass
@@ -74,8 +84,11 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
     ``processes=False`` runs the local workers as threads; ``run`` replaces
     :func:`compare.runner.run_case` (same signature), for tests of the scheduling.
     """
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, as_completed
 
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        # 0 once ran one worker silently and -1 hung in LocalCluster
+        raise ValueError(f"workers = {workers!r}: allowed an integer >= 1 (or None: one)")
     cases = expand_cases(cases)
     if isinstance(seeds, dict):
         missing = [sv for sv in solvers if sv not in seeds]
@@ -105,8 +118,7 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
                 jobs.append((solver, case, test, resolution, seed, params.get(solver), d, force))
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=processes,
-                               dashboard_address=None)
+        cluster = local_cluster(workers or 1, out_root, processes)
         client = Client(cluster)
     else:
         client = Client(scheduler)

@@ -67,10 +67,17 @@ def default_every_s() -> float:
     return v
 
 
-def _restorable() -> dict:
-    """The only classes a checkpoint may rebuild (by their registered name): the drivers' loop-state objects."""
-    from .virtual.grit_shear import FirstDrop
-    return {"grit_shear.FirstDrop": FirstDrop}
+#: the only classes a checkpoint may rebuild, by their registered name: the drivers' loop-state objects,
+#: each registered where it is defined (:func:`restorable`), so that this module imports no driver
+RESTORABLE: dict[str, type] = {}
+
+
+def restorable(name: str):
+    """Class decorator: let checkpoints save and rebuild instances of the class under ``name``."""
+    def register(cls):
+        RESTORABLE[name] = cls
+        return cls
+    return register
 
 
 class _Encoder:
@@ -81,7 +88,7 @@ class _Encoder:
         self.arrays: dict[str, np.ndarray] = {}
         self._ids: dict[int, dict] = {}
         self._keep = []              # the encoded objects, alive until saved (ids stay unique)
-        self._names = {cls: name for name, cls in _restorable().items()}
+        self._names = {cls: name for name, cls in RESTORABLE.items()}
 
     def _array(self, a: np.ndarray) -> dict:
         if a.dtype.hasobject:
@@ -112,7 +119,10 @@ class _Encoder:
         if isinstance(v, np.ndarray):
             return self._array(v)
         if isinstance(v, np.generic):
-            return {"$scalar": self._array(np.asarray(v))["$a"]}
+            # inline, exactly: JSON writes a float by its shortest repr, which reads back to the same double
+            if v.dtype.hasobject or v.dtype.kind not in "biuf":
+                raise TypeError(f"checkpoint: a numpy {v.dtype} scalar is not data")
+            return {"$np": v.dtype.str, "v": v.item()}
         if isinstance(v, list):
             return [self(x) for x in v]
         if isinstance(v, tuple):
@@ -136,7 +146,7 @@ class _Decoder:
     def __init__(self, arrays):
         self.arrays = arrays
         self._loaded: dict[str, np.ndarray] = {}
-        self._classes = _restorable()
+        self._classes = dict(RESTORABLE)
 
     def _array(self, name) -> np.ndarray:
         if not isinstance(name, str) or name not in self.arrays.files or name == HEADER:
@@ -154,8 +164,11 @@ class _Decoder:
             raise ValueError(f"checkpoint: unexpected value {v!r:.80}")
         if "$a" in v:
             return self._array(v["$a"])
-        if "$scalar" in v:
-            return self._array(v["$scalar"])[()]
+        if "$np" in v:
+            dtype = np.dtype(v["$np"])
+            if dtype.kind not in "biuf":
+                raise ValueError(f"checkpoint: a numpy {dtype} scalar is not data")
+            return dtype.type(v["v"])
         if "$view" in v:
             base = self._array(v["$view"])
             dtype = np.dtype(v["dtype"])
@@ -198,7 +211,8 @@ class Checkpoint:
         self._t_start = time.perf_counter()
 
     def _warn_old_pickles(self) -> None:
-        for old in sorted(self.path.parent.glob("*checkpoint*.pkl")):
+        old = self.path.with_suffix(".pkl")          # this run's checkpoint under its old name
+        if old.exists():
             warnings.warn(f"checkpoint {old}: a pickle from an older dtrs; not opened (loading a pickle can run "
                           f"code) and not used: the run starts afresh. Delete the file.", stacklevel=3)
 

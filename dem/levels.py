@@ -17,6 +17,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cases.grit import packing_standard_error
+from cases.paramfile import read_params
+
 from . import params as P
 
 # (label, family, field, scale to the printed unit, unit)
@@ -120,31 +123,15 @@ def grit_table(doc: dict, level: str) -> str:
     return "\n".join(rows)
 
 
-def packing_standard_error(seed_means) -> float | None:
-    """Standard error of a grit mean over packings: the sample std of the packings' means / sqrt(n).
-
-    The packing, not the run, is the independent draw: within a packing the six orientations are close
-    (std 1-18 N) while the packings' means differ by up to 2 x, so std(all runs) / sqrt(runs) would
-    understate the error by about 2 x."""
-    m = [float(v) for v in seed_means if v is not None]
-    if len(m) < 2:
-        return None
-    mean = sum(m) / len(m)
-    return (sum((v - mean) ** 2 for v in m) / (len(m) - 1)) ** 0.5 / len(m) ** 0.5
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("file", nargs="?", default=None, help="DEM parameter file (default: the shipped one)")
     ap.add_argument("--grit", metavar="LEVEL", help="print the grit-shear runs of LEVEL instead")
     a = ap.parse_args(argv)
-    import json
-    from pathlib import Path
-    path = Path(a.file) if a.file else P.DEFAULT_PATH
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        print(f"file = {str(path)!r}: cannot read a JSON parameter file ({exc})", file=sys.stderr)
+        doc, _ = read_params(a.file, P.DEFAULT_PATH)
+    except ValueError as exc:
+        print(f"dem.levels: {exc}", file=sys.stderr)
         return 2
     print(grit_table(doc, a.grit) if a.grit else report(doc))
     return 0

@@ -45,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cases.paramfile import read_params
+
 FORMAT = "dtrs-dem-params"
 VERSION = 1
 LEVELS = ("coarse", "default", "fine")
@@ -65,8 +67,8 @@ DEFAULT_PATH = Path(__file__).with_name("params") / "default.json"
 TABLE_COLUMNS = BOND_FIELDS
 
 # Starting values from the paper's Table 4 (Chen et al. 2018), which is garbled in
-# the text: read as in /work/shared/DESIGN.md. Only the calibration's starting
-# point; never used as calibrated numbers.
+# the text; how it is read: docs/model-dem.md, Parameter file. Only the calibration's
+# starting point; never used as calibrated numbers.
 TABLE4_START = {
     "matrix": dict(density_kg_m3=8900.0, contact_modulus_pa=1.3e10, contact_kn_ks=1.0, friction=0.8,
                    pb_modulus_pa=1.3e9, pb_kn_ks=1.0, pb_radius_multiplier=1.0,
@@ -151,20 +153,8 @@ def validate(doc, level: str | None = None) -> dict:
 
 def load(params=None, level: str | None = None) -> tuple[dict, str]:
     """Resolve ``params`` (None = shipped default file, a path, or a dict) -> (validated doc, source)."""
-    if params is None:
-        params = DEFAULT_PATH
-    if isinstance(params, (str, Path)):
-        path = Path(params)
-        if not path.is_file():
-            raise ValueError(f"params = {str(path)!r}: no such file")
-        try:
-            doc = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"params = {str(path)!r}: not valid JSON ({exc})") from None
-        return validate(doc, level), str(path)
-    if isinstance(params, dict):
-        return validate(params, level), "dict"
-    raise ValueError(f"params = {params!r}: allowed None, a path to a JSON file, or a dict")
+    doc, source = read_params(params, DEFAULT_PATH)
+    return validate(doc, level), source
 
 
 def params_hash(level_block: dict) -> str:

@@ -6,8 +6,8 @@ own attribute (grain index + 1; matrix 0). A first quality mesh (min angle
 30 deg) is refined once more (``r``) with a per-triangle area bound from a
 size field h(x, y): fine between the pins (where the bend crack runs),
 around every grain (interface and re-entrant corners) and under the pins
-(contact), coarse elsewhere. DESIGN.md measured Triangle at ~0.25 s for
-235k triangles against 2.7-4.5 s for gmsh at equal quality; we use Triangle.
+(contact), coarse elsewhere. Triangle, not gmsh: 5-20 times faster per mesh on the same input, and
+it keeps its 30 deg bound where gmsh leaves 1-3 % of its triangles below it (bench/mesh_bench.py).
 
 After meshing, every node on a diamond/matrix boundary is duplicated: the
 grain's triangles get the copy, so each interface facet becomes a pair of
@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 from skfem import MeshTri
 
 from cases import Layout
+from cases.geometry import HexagonIndex
 
 from .errors import FEMInputError
 
@@ -166,15 +167,10 @@ def _pslg(layout: Layout, sizes: dict):
     centres = layout.centres_mm()
     inr = layout.sizes_mm() / 2.0
 
+    grain_index = HexagonIndex(verts)     # a k-d tree: the check scales with the grain count (issue 21)
+
     def inside_any_grain(p) -> bool:
-        if not len(centres):
-            return False
-        for c, hv in zip(centres, verts):
-            if np.hypot(*(p - c)) > 0.6 * 2 * max(inr):
-                continue
-            if _point_in_convex(p, hv):
-                return True
-        return False
+        return bool(grain_index.containing(p)[0] >= 0)
 
     corner_id: dict[tuple[float, float], int] = {}
 

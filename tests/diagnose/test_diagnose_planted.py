@@ -1,0 +1,109 @@
+"""Effects hidden in synthetic measured data made with the full extended FEM (stored runs).
+
+The data: for each case of tests/diagnose/data/fem_runs.json, the FEM's TRS with a mechanism at
+a value the pipeline never sees (``hidden``; not on the screening grid), plus measurement noise of
+REL_NOISE of the value (the standard error of 10 specimens at a 3 % coefficient of variation,
+3 / sqrt(10) ~ 1 %). The pipeline's sigma adds the runs' numerical noise, measured by the stored
+jitter runs (a physically negligible perturbation of every case). The pipeline gets the baseline,
+the surrogates from the grid runs and the layouts' features; it must name the mechanism and cut
+the held-out error at least in half. Redrawing the noise reuses the stored runs, so many draws are cheap.
+"""
+
+import numpy as np
+import pytest
+from scipy.stats import binom
+
+from compare.diagnose import stats
+
+REL_NOISE = 0.01
+BOOT = 200
+#: test-own seeds (not used elsewhere)
+SEED = 190_421
+
+
+def _data(stored, truth, seed):
+    """Measured values with noise, and the total sigma the pipeline gets: the measurement's and the
+    runs' numerical noise (the stored jitter runs), as the CLI would from a refinement."""
+    rng = np.random.default_rng(seed)
+    s_meas = REL_NOISE * truth
+    y = truth + s_meas * rng.standard_normal(truth.size)
+    return y, np.sqrt(s_meas**2 + (stored.jitter_rel() * stored.b) ** 2), rng
+
+
+def _diagnose(stored, y, sigma, rng, gain=True):
+    surr = stored.surrogates()
+    sel = stats.select(y, stored.b, sigma, surr, stored.features, rng, BOOT)
+    out = {"sel": sel}
+    if gain:
+        out["gain"] = stats.held_out_gain(y, stored.b, sigma, surr, stored.features, rng, BOOT)
+    return out
+
+
+def test_stored_runs_sane(stored):
+    assert not stored.errors, stored.errors
+    assert len(stored.cases) >= 4
+    assert stored.outside() is not None and stored.jitter_rel() is not None
+    assert len(stored.surrogates()) >= 1
+
+
+#: planted mechanisms the pipeline does not yet find on these four cases, with what was measured
+#: (tests/diagnose/data/fem_runs.json; docs/diagnosis.md, "Tests"). Strict where the miss is a property of the
+#: cases (no effect, or one at the scatter): a pass turns the suite red. Not strict where the outcome sits at a
+#: threshold (an ambiguity or a gain near one half) and may flip with floating-point detail.
+STRICT = {"size_dependent_interface", "clustered_grains"}
+KNOWN_MISSES: dict[str, str] = {
+    "thermal_residual": "named, but the held-out RMSE only 72.7 -> 71.6 MPa: with 3 rows per fold the selection "
+                        "names it in 2 of 4 folds",
+    "porous_halo": "ambiguous with shear_weak_interface, which fits best: their signatures on these cases "
+                   "(-12/-5/-0.3/-12 % against -10/-3/-0.3/-14 %) differ by less than the scatter",
+    "size_dependent_interface": "no effect on these cases (< 0.01 %): only the mix has other sizes, and its TRS is "
+                                "set by the matrix",
+    "shear_weak_interface": "ambiguous: porous_halo or shear_weak_interface or tensile_face_grains (which one "
+                            "scores best moves with the noise draw); held-out RMSE 83.5 -> 11.8 MPa",
+    "tensile_face_grains": "named, but the held-out RMSE only 75.5 -> 48.4 MPa (named in 2 of 4 folds)",
+    "clustered_grains": "its effect on these cases (+2.3, -0.8 %) is at the scatter: outside the catalogue",
+}
+MECHANISMS = ["thermal_residual", "porous_halo", "size_dependent_interface", "shear_weak_interface", "stiff_matrix",
+              "tensile_face_grains", "clustered_grains"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mech", [pytest.param(m, marks=pytest.mark.xfail(strict=m in STRICT, reason=KNOWN_MISSES[m]))
+                                  if m in KNOWN_MISSES else m for m in MECHANISMS])
+def test_planted_mechanism_is_named_and_gain_halved(stored, mech):
+    truth = stored.hidden(mech)
+    if truth is None or mech not in stored.surrogates():
+        pytest.skip(f"fem_runs.json holds no complete runs of {mech} yet (make_fem_runs.py was cut short)")
+    y, sigma, rng = _data(stored, truth, SEED + 10 * sorted(stored.data["hidden"]).index(mech))
+    r = _diagnose(stored, y, sigma, rng)
+    sel = r["sel"]
+    rb, re_, folds, _ = r["gain"]
+    assert sel.cause == mech, (sel.verdict, [(c.name, round(c.score, 3), c.p_value) for c in sel.candidates])
+    assert re_ <= 0.5 * rb, (rb, re_, folds)
+
+
+def test_noise_only_names_nothing(stored):
+    y, sigma, rng = _data(stored, stored.b, SEED + 1)
+    sel = _diagnose(stored, y, sigma, rng, gain=False)["sel"]
+    assert sel.cause is None and sel.kind in ("none", "outside"), sel.verdict
+
+
+def test_effect_outside_the_catalogue(stored):
+    truth = stored.outside()
+    y, sigma, rng = _data(stored, truth, SEED + 2)
+    sel = _diagnose(stored, y, sigma, rng, gain=False)["sel"]
+    assert sel.discrepancy
+    assert sel.kind == "outside" and sel.cause is None, sel.verdict
+
+
+@pytest.mark.slow
+def test_false_positive_rate_over_noise_seeds(stored):
+    """Noise-only data sets over many seeds: the share that names a cause stays at the promised level."""
+    draws, boot = 100, 100
+    named = 0
+    for k in range(draws):
+        y, sigma, rng = _data(stored, stored.b, SEED + 1000 + k)
+        sel = stats.select(y, stored.b, sigma, stored.surrogates(), stored.features, rng, boot)
+        named += sel.cause is not None
+    # one-sided binomial bound: with a true rate ALPHA, more than this many in 100 happens with p < 0.001
+    assert named <= binom.ppf(0.999, draws, stats.ALPHA), named
