@@ -17,23 +17,21 @@ def _bar_peak(seed, velocity):
 @pytest.mark.slow
 def test_bend_peak_moves_less_than_2_percent_when_velocity_halves():
     """Matrix bar, shipped coarse parameters, the code's bend protocol at v (0.25 m/s) and v / 2, on the
-    packings the coarse level is calibrated on (dem.calibrate.DEFAULT_PACKINGS: its matrix TRS is their
-    mean): the mean peak moves less than the issue's 2 %.
+    packings the shipped coarse level was fitted on (its provenance's matrix_packings: its matrix TRS is
+    their mean): the mean peak moves less than 2 %, the rule that makes density scaling legitimate.
 
-    Why the mean: one packing's change is itself a draw. The runs are deterministic, but a rounding-level
-    change (the pair order of the force sums, 2026-12-14 noon) moved seed 0's from 1.91 % (9409 / 9232 N)
-    to 2.09 % (9435 / 9241 N), seed 1's from 1.0 % (16444 / 16280 N) to 0.18 % (16333 / 16303 N), seed 2's
-    from 1.0 % to 0.97 % (12957 / 12833 N); the mean of the three, 0.91 % (2026-12-14 12:30). Earlier readings: one-packing coarse file of 03:44, 12689 / 12500 N, 1.5 %; PFC rule and the
-    02:06 file, 1.3 %; at the earlier 0.5 m/s a 0.1 nm perturbation of the discs moved the peak 3 % and
-    0.5 against 0.25 m/s was 4.9-7.0 % (docs/model-dem.md, Loading rate). Two processes: the six bends take
-    about 5 min on 2 cores."""
+    Why the mean: one packing's change is itself a draw (a rounding-level change of the force sums moves
+    one packing's change by about 0.2 points, docs/model-dem.md, Loading rate). Two processes."""
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
 
-    from dem.calibrate import DEFAULT_PACKINGS
+    from dem import params as P
 
     v = BendProtocol().velocity_m_s
-    seeds = range(DEFAULT_PACKINGS["coarse"])
+    doc, _ = P.load(None, level="coarse")
+    # the packings the shipped coarse level was fitted on; the file's coarse level predates the
+    # provenance field and was fitted on three (seeds 0-2)
+    seeds = range(doc["provenance"].get("matrix_packings", {}).get("coarse", 3))
     jobs = [(sd, vel) for sd in seeds for vel in (v / 2, v)]            # the slow ones first
     with ProcessPoolExecutor(max_workers=2, mp_context=mp.get_context("spawn")) as pool:
         peaks = dict(zip(jobs, pool.map(_bar_peak, *zip(*jobs))))
