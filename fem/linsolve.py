@@ -277,6 +277,29 @@ class Solver:
         self._pattern_key = key
         return same
 
+    def _cholmod(self, a):
+        """CHOLMOD supernodal Cholesky: the symbolic analysis once per pattern, a numeric factorisation
+        each call; a matrix that is not positive definite goes to SuperLU."""
+        from sksparse.cholmod import CholmodNotPositiveDefiniteError, analyze
+
+        if not self._same_pattern(a):
+            with warnings.catch_warnings(), solver_threads():
+                warnings.simplefilter("ignore")
+                self._analysis = analyze(a, mode="supernodal")
+        try:
+            with warnings.catch_warnings(), solver_threads():
+                warnings.simplefilter("ignore")
+                fac = self._analysis.cholesky(a)
+        except CholmodNotPositiveDefiniteError:
+            self.fallbacks += 1
+            return superlu(a)
+
+        def solve(rhs, fac=fac):
+            with solver_threads():
+                return fac(rhs)
+
+        return solve
+
     def _pardiso(self, a):
         """PARDISO, real symmetric positive definite (mtype 2) on the upper triangle in CSR: analysis
         (phase 11) when the pattern changes, numeric factorisation (22) each call, solve (33). Since
