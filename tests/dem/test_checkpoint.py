@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from cases.outdir import STAGING_DIR
+
 from dem import checkpoint as C
 from dem.api import run
 from dem.engine import Simulation
@@ -55,7 +57,7 @@ def test_compression_killed_after_failure_began_resumes_to_the_same_record(tmp_p
     out = tmp_path / "run"
     with pytest.raises(Killed):
         run("matrix", test="compression", progress=False, vtk=True, protocol=proto, out_dir=out)
-    ck = out / "checkpoint_compression.npz"
+    ck = out / STAGING_DIR / "checkpoint_compression.npz"     # a direct run with out_dir is staged
     assert ck.is_file() and not (out / "result.json").exists()
     saved_sim, _ = C.load_state(ck)
     assert saved_sim["step"] == (kill_at - 1) * proto.record_every
@@ -113,7 +115,8 @@ def test_a_checkpoint_of_another_run_is_ignored_with_a_warning(tmp_path, monkeyp
     with pytest.warns(UserWarning, match="belongs to another run"):
         rec = run("matrix", test="bend", progress=False, vtk=False, protocol=other, out_dir=tmp_path)
     assert rec.extra["checkpoint"]["resumed_from_step"] is None
-    (tmp_path / "checkpoint_bend.npz").write_bytes(b"not a zip")
+    (tmp_path / STAGING_DIR).mkdir(exist_ok=True)         # removed when the last run committed
+    (tmp_path / STAGING_DIR / "checkpoint_bend.npz").write_bytes(b"not a zip")
     with pytest.warns(UserWarning, match="unreadable"):
         run("matrix", test="bend", progress=False, vtk=False, protocol=other, out_dir=tmp_path)
 
@@ -139,7 +142,7 @@ def test_grit_shear_killed_after_the_first_drop_resumes_to_the_same_record(tmp_p
     restore = _kill_after(monkeypatch, kill_at)
     with pytest.raises(Killed):
         run("grit-h230", test="grit_shear", progress=False, vtk=False, out_dir=tmp_path)
-    _, driver = C.load_state(tmp_path / "checkpoint_grit_shear.npz")
+    _, driver = C.load_state(tmp_path / STAGING_DIR / "checkpoint_grit_shear.npz")
     assert driver["rule"].running > 0
     restore()
     rec = run("grit-h230", test="grit_shear", progress=False, vtk=False, out_dir=tmp_path)
@@ -165,9 +168,11 @@ def test_a_pickle_payload_in_the_out_folder_is_never_executed(tmp_path):
     import pickle
     marker = tmp_path / "payload-ran"
     out = tmp_path / "run"
-    out.mkdir()
-    for name in ("checkpoint_bend.pkl", "checkpoint_bend.npz"):
-        (out / name).write_bytes(pickle.dumps(_Payload(marker)))
+    (out / STAGING_DIR).mkdir(parents=True)
+    # in the folder and in its staging folder, where a direct run with out_dir keeps its checkpoint
+    for folder in (out, out / STAGING_DIR):
+        for name in ("checkpoint_bend.pkl", "checkpoint_bend.npz"):
+            (folder / name).write_bytes(pickle.dumps(_Payload(marker)))
     proto = BendProtocol(max_travel_mm=0.002)
     with pytest.warns(UserWarning) as caught:
         rec = run("matrix", test="bend", progress=False, vtk=False, protocol=proto, out_dir=out)
