@@ -39,8 +39,10 @@ def test_diamond_only_step_keeps_the_other_levels_and_marks_what_is_uncalibrated
     path.write_text(json.dumps(doc))
     calibrate(path, resolutions=("coarse",), only="diamond", cache_dir=None, log=lambda *a: None)
     new = json.loads(path.read_text())
-    assert new["levels"]["default"] == doc["levels"]["default"]
-    assert new["levels"]["coarse"]["matrix"] == doc["levels"]["coarse"]["matrix"]
+    # the same parameters (an optional field at its default may be written or left out: params_hash)
+    assert P.params_hash(new["levels"]["default"]) == P.params_hash(doc["levels"]["default"])
+    assert (P.params_hash({"matrix": new["levels"]["coarse"]["matrix"]})
+            == P.params_hash({"matrix": doc["levels"]["coarse"]["matrix"]}))
     assert new["levels"]["coarse"]["diamond"] != doc["levels"]["coarse"]["diamond"]
     hist = new["provenance"]["history"]["coarse"]
     assert hist["note"] == "kept" and hist["diamond"]["result"]["nu"] == pytest.approx(0.095, rel=0.02)
