@@ -205,7 +205,8 @@ def test_an_interrupted_force_leaves_the_old_set_or_a_marked_incomplete_one(tmp_
 def test_sigint_to_a_running_fem_sweep_with_force_keeps_the_old_set(tmp_path):
     """A real SIGINT to ``dtrs sweep matrix --solver fem --force`` while its run writes frames: exit 130
     with the FEM's own message (before: it spoke of DEM checkpoints), and the case folder holds its old
-    complete set byte for byte (before: old result.json, a .pvd of the new frames, a mix of .vtu)."""
+    complete set byte for byte, or the new one whole where the worker committed it during the shutdown
+    (before: old result.json, a .pvd of the new frames, a mix of .vtu)."""
     case = tmp_path / "fem" / "matrix"
     case.mkdir(parents=True)
     old = {"result.json": "{}", "fem.pvd": '<VTKFile><Collection>\n<DataSet timestep="0" part="0" '
@@ -223,7 +224,16 @@ def test_sigint_to_a_running_fem_sweep_with_force_keeps_the_old_set(tmp_path):
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err[-600:]
     assert "an FEM run in progress is lost (the FEM keeps no checkpoint)" in err and "DEM" not in err
-    assert _state(case) == old and not outdir.is_incomplete(case)
+    assert not outdir.is_incomplete(case)
+    state = _state(case)
+    if state != old:
+        # the worker process finished and committed its run while the cluster shut down (a fast
+        # factorisation gets there first): then the folder holds the new set whole, never a mix
+        rec = ResultRecord.load(case / "result.json")
+        listed = outdir._pvd_files(case / "fem.pvd")
+        frames = {n for n in state if n.endswith(".vtu") and outdir.OUTPUT_NAME.fullmatch(n)}
+        assert rec.solver == "fem" and listed == frames and len(frames) > 2
+        assert all(state[n] != "old" for n in frames)
 
 
 def test_the_interrupt_message_names_what_each_command_keeps():
