@@ -23,6 +23,10 @@ softening in opening from sigma_c at delta_0 = sigma_c / k_n to zero at delta_f 
 mu_f = delta_f / delta_0 = 2 G_f k_n / sigma_c^2; it breaks at kappa = mu_f. The energy per crack area is then
 G_f at any disc size (the law is written in opening, the forces scale with the bond area). A bond with
 mu_f <= 1 (G_f = 0, or longer than 2 E_pb G_f / sigma_c^2: the law would snap back) breaks at its peak.
+With a plateau fraction psi > 0 (``pb_plateau_fraction``) the same energy G_f is spent partly at constant
+stress: s = 1 / kappa (the force stays at its peak) up to mu_y = 1 + psi (mu_f - 1) / 2, then linear
+softening to rupture at mu_e = mu_y + (1 - psi) (mu_f - 1); psi = 1 is elastic-perfectly-plastic in loading
+up to a limit opening, then a break (docs/dem-softening.md, "The plateau").
 
 The normal part uses the total separation gap = d - d0 with d0 the distance at
 bonding time (the packing state is stress free); the shear force and the
@@ -55,6 +59,7 @@ C_PBTAU = TABLE_COLUMNS.index("pb_shear_pa")
 C_CBSIG = TABLE_COLUMNS.index("cb_tensile_pa")
 C_CBTAU = TABLE_COLUMNS.index("cb_shear_pa")
 C_PBGF = TABLE_COLUMNS.index("pb_fracture_energy_j_m2")
+C_PBPSI = TABLE_COLUMNS.index("pb_plateau_fraction")
 
 # break modes
 MODE_NONE, MODE_PB_TENSION, MODE_PB_SHEAR, MODE_CB_TENSION, MODE_CB_SHEAR = 0, 1, 2, 3, 4
@@ -162,9 +167,35 @@ def pb_secant(kap, muf):
     return (muf - kap) / (kap * (muf - 1.0))
 
 
+@njit(cache=True)
+def pb_plateau_limits(muf, psi):
+    """(mu_y, mu_e): the failure index at the end of the plateau and at rupture of a bond of ductility mu_f
+    (:func:`pb_ductility`, > 1) and plateau fraction psi (0-1): mu_y = 1 + psi (mu_f - 1) / 2,
+    mu_e = mu_y + (1 - psi) (mu_f - 1), so that the work per bond area to rupture in pure tension is
+    sigma_c delta_0 mu_f / 2 = G_f for every psi. psi = 0 gives (1, mu_f) exactly: the linear softening."""
+    if psi == 0.0:
+        return 1.0, muf
+    muy = 1.0 + 0.5 * psi * (muf - 1.0)
+    return muy, muy + (1.0 - psi) * (muf - 1.0)
+
+
+@njit(cache=True)
+def pb_secant_plateau(kap, muy, mue):
+    """s = 1 - D at history kappa of a bond with a plateau (:func:`pb_plateau_limits`): 1 up to kappa = 1, 1 /
+    kappa up to mu_y (the stress stays at the strength), then (mu_e - kappa) / (kappa (mu_e - mu_y)) (linear
+    softening in opening to zero at mu_e). With mu_y = 1, mu_e = mu_f it is :func:`pb_secant`, operation for
+    operation."""
+    if kap <= 1.0:
+        return 1.0
+    if kap <= muy:
+        return 1.0 / kap
+    return (mue - kap) / (kap * (mue - muy))
+
+
 @njit(cache=True, inline="always", error_model="numpy")     # no zero tests, as bond_pass (below)
 def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
-             knks, mu, cbsig, cbtau, lam, pbknks, pbsig, pbtau, pbgf, pb, bonded, cfs0, pbfs0, pbm0, kap0):
+             knks, mu, cbsig, cbtau, lam, pbknks, pbsig, pbtau, pbgf, pbpsi, pb, bonded, cfs0, pbfs0, pbm0,
+             kap0):
     """One bond's step on scalars: the only definition of the bond law (module docstring), which every
     pass inlines (the reference :func:`bond_update`, the one-thread :func:`_bond_pass`, the threads'
     entries of dem.owned). Scalars in and out, so a serial loop that inlines it pays no reference counting;
@@ -174,7 +205,7 @@ def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
     d0, kn, knb: the bond's distance at bonding (m), its contact's normal stiffness (N/m) and its parallel
     bond's per area (N/m^3) (:func:`bond_constants`); knks ... pbgf: the family's table values (contact
     kn/ks, friction, contact-bond strengths Pa, lambda, parallel-bond kn/ks, strengths Pa, fracture energy
-    J/m^2). pb, bonded: whether the parallel bond and the contact bond are intact before the step; cfs0:
+    J/m^2, plateau fraction). pb, bonded: whether the parallel bond and the contact bond are intact before the step; cfs0:
     the contact's shear force (N/m), pbfs0, pbm0: the parallel bond's effective (undamaged) shear force and
     moment, kap0: its damage history (max failure index so far), all before the step.
 
@@ -239,12 +270,14 @@ def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
             phi = max(phi_n, phi_s)
             if phi > kap:
                 kap = phi
-            s_old = pb_secant(kap0, muf)
+            # the plateau (docs/dem-softening.md): s = 1 / kappa up to mu_y, rupture at mu_e; psi = 0: (1, mu_f)
+            muy, mue = pb_plateau_limits(muf, pbpsi)
+            s_old = pb_secant_plateau(kap0, muy, mue)
             # the effective energy damage acts on: shear, moment, and the normal spring in tension only (a
             # closed crack carries compression whole)
             e_c = 0.5 * fnp * fnp / kna if fnp < 0.0 else 0.0
             y = 0.5 * fsp * fsp / ksa + 0.5 * mp * mp / kni + (0.5 * fnp * fnp / kna if fnp > 0.0 else 0.0)
-            if kap >= muf:
+            if kap >= mue:
                 mode = MODE_PB_TENSION if phi_n >= phi_s else MODE_PB_SHEAR
                 rel_pb = s_old * y + e_c
                 pb = False
@@ -257,7 +290,7 @@ def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
                 pbfs = fsp
                 pbm = mp
                 if kap > 1.0:
-                    sec = pb_secant(kap, muf)
+                    sec = pb_secant_plateau(kap, muy, mue)
                     rel_pb = (s_old - sec) * y
                     fsp = sec * fsp
                     mp = sec * mp
@@ -291,8 +324,8 @@ def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_
     (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
         d, nx, ny, dus, dth, ra, rb, bd0[b], kn, knb, table[f, C_KNKS], table[f, C_MU], table[f, C_CBSIG],
         table[f, C_CBTAU], table[f, C_LAM],
-        table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU], table[f, C_PBGF], pb0, cb0, c_fs[b], pb_fs[b],
-        pb_m[b], pb_kap[b])
+        table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU], table[f, C_PBGF], table[f, C_PBPSI], pb0, cb0,
+        c_fs[b], pb_fs[b], pb_m[b], pb_kap[b])
     store_bond(b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
                x[i, 0] + nx * ra, x[i, 1] + ny * ra, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, brk_step, brk_mode,
                brk_xy, released)
@@ -341,7 +374,7 @@ def bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap
 @njit(cache=True)
 def bond_strain_energy(x, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table):
     """Elastic energy stored in all bonds (J per m of thickness); a softened parallel bond holds the
-    fraction s = 1 - D (:func:`pb_secant`) of its effective energy, its normal spring in compression whole."""
+    fraction s = 1 - D (:func:`pb_secant_plateau`) of its effective energy, its normal spring in compression whole."""
     e = 0.0
     for b in range(bi.shape[0]):
         i = bi[b]
@@ -360,7 +393,8 @@ def bond_strain_energy(x, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_ka
             e_sm = 0.5 * pb_fs[b] ** 2 / (ksb * area) + 0.5 * pb_m[b] ** 2 / (knb * inertia)
             sec = 1.0
             if table[f, C_PBGF] > 0.0 and pb_kap[b] > 1.0:
-                sec = pb_secant(pb_kap[b], pb_ductility(table[f, C_PBGF], knb, table[f, C_PBSIG]))
+                muy, mue = pb_plateau_limits(pb_ductility(table[f, C_PBGF], knb, table[f, C_PBSIG]), table[f, C_PBPSI])
+                sec = pb_secant_plateau(pb_kap[b], muy, mue)
             e += (e_n * sec if gap > 0.0 else e_n) + sec * e_sm
     return e
 
@@ -491,7 +525,7 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, 
             d, nx, ny, dus, dth, ra, rb, bk[b3 + K_D0], bk[b3 + K_KN], bk[b3 + K_KNB], table[f, C_KNKS],
             table[f, C_MU], table[f, C_CBSIG],
             table[f, C_CBTAU], table[f, C_LAM], table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU],
-            table[f, C_PBGF], pb0, cb0, c_fs[b], pb_fs[b], pb_m[b], pb_kap[b])
+            table[f, C_PBGF], table[f, C_PBPSI], pb0, cb0, c_fs[b], pb_fs[b], pb_m[b], pb_kap[b])
         c_fs[b] = cfs_n
         if pb0:
             pb_fs[b] = pbfs

@@ -27,6 +27,9 @@ Fields of every family (SI):
 ``cb_shear_pa``             contact-bond shear strength, as a stress over 2 r_min t  [Pa]
 ``pb_fracture_energy_j_m2`` G_f, energy per crack area the parallel bond dissipates as it softens
                             [J/m^2] (optional, default 0: brittle, PC2004's law; dem.bonds, docs/dem-softening.md)
+``pb_plateau_fraction``     psi, the part of G_f (beyond the elastic energy) the softening bond spends at constant
+                            stress before its linear softening, 0-1 (optional, default 0: linear softening from
+                            the peak; 1: a plateau to a limit opening, then a break; docs/dem-softening.md)
 ==========================  =============================================================
 
 ``density_kg_m3`` is required for ``matrix`` and ``diamond`` (particle families).
@@ -55,11 +58,11 @@ FAMILY_INDEX = {name: k for k, name in enumerate(FAMILIES)}
 BOND_FIELDS = (
     "contact_modulus_pa", "contact_kn_ks", "friction",
     "pb_modulus_pa", "pb_kn_ks", "pb_radius_multiplier", "pb_tensile_pa", "pb_shear_pa",
-    "cb_tensile_pa", "cb_shear_pa", "pb_fracture_energy_j_m2",
+    "cb_tensile_pa", "cb_shear_pa", "pb_fracture_energy_j_m2", "pb_plateau_fraction",
 )
 #: fields a family block may leave out, with the value it then takes (0 J/m^2: the brittle parallel bond, so
 #: the files written before the softening law read as they did)
-OPTIONAL_FIELDS = {"pb_fracture_energy_j_m2": 0.0}
+OPTIONAL_FIELDS = {"pb_fracture_energy_j_m2": 0.0, "pb_plateau_fraction": 0.0}
 PARTICLE_FAMILIES = ("matrix", "diamond")
 DEFAULT_PATH = Path(__file__).with_name("params") / "default.json"
 
@@ -83,7 +86,9 @@ TABLE4_START = {
                      pb_tensile_pa=3e8, pb_shear_pa=3e8, cb_tensile_pa=6e7, cb_shear_pa=6e7),
 }
 
-_NONNEGATIVE = {"cb_tensile_pa", "cb_shear_pa", "friction", "pb_fracture_energy_j_m2"}
+_NONNEGATIVE = {"cb_tensile_pa", "cb_shear_pa", "friction", "pb_fracture_energy_j_m2", "pb_plateau_fraction"}
+#: fields with an upper bound too (inclusive)
+_AT_MOST = {"pb_plateau_fraction": 1.0}
 
 
 def starting_params(levels=LEVELS) -> dict:
@@ -109,8 +114,9 @@ def validate_family(level: str, family: str, block) -> dict:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ValueError(f"{where}.{name} = {value!r}: must be a finite number")
         if name in _NONNEGATIVE:
-            if value < 0:
-                raise ValueError(f"{where}.{name} = {value!r}: allowed >= 0")
+            if value < 0 or value > _AT_MOST.get(name, math.inf):
+                raise ValueError(f"{where}.{name} = {value!r}: allowed >= 0"
+                                 + (f" and <= {_AT_MOST[name]}" if name in _AT_MOST else ""))
         elif value <= 0:
             raise ValueError(f"{where}.{name} = {value!r}: allowed > 0")
     unknown = set(block) - set(required)

@@ -24,11 +24,15 @@ def _violent(seed=3, params="starting"):
     contacts form, the Verlet list is rebuilt early. ``params``: "starting" (strong contact
     bonds: each bond's contact is a bonded spring) or "shipped" (no contact bonds, as every
     calibrated file: each bond's contact is compression-only with Coulomb slip) or "softening" (the
-    shipped file with a fracture energy on the matrix bonds: they soften before they break)."""
+    shipped file with a fracture energy on the matrix bonds: they soften before they break) or "plateau" (the same
+    energy spent at constant stress, then a break)."""
     doc = P.starting_params() if params == "starting" else P.load()[0]
-    if params == "softening":
+    if params in ("softening", "plateau"):
         # mu_f = 2 G_f k_n / sigma_c^2 about 4 for a coarse bond: a long softening branch (dem.bonds.bond_law)
         doc["levels"]["coarse"]["matrix"]["pb_fracture_energy_j_m2"] = 1e5
+    if params == "plateau":
+        # ... spent on a plateau at the strength, then a break (docs/dem-softening.md)
+        doc["levels"]["coarse"]["matrix"]["pb_plateau_fraction"] = 1.0
     sim = make_simulation(get_layout("verify-30-40-c50"), doc["levels"]["coarse"], "coarse", 0)
     spec = get_layout("verify-30-40-c50").specimen
     pins = spec.pin_centres_mm()
@@ -50,7 +54,7 @@ def _run_reference(sim, nsteps, chunk=100):
     run_steps_reference(sim, nsteps, chunk)
 
 
-@pytest.mark.parametrize("params", ["starting", "shipped", "softening"])
+@pytest.mark.parametrize("params", ["starting", "shipped", "softening", "plateau"])
 @pytest.mark.parametrize("threads", [1, 2, 3])
 def test_fast_step_bit_identical_to_reference(threads, params):
     """threads = 3: three owned particle ranges (dem.owned), run on the numba threads there are."""
@@ -70,7 +74,7 @@ def test_fast_step_bit_identical_to_reference(threads, params):
     fast.run_steps(nsteps, chunk=100)
     assert ref.step == fast.step
     assert len(ref.broken()) > 0 and len(ref.ci) > 0 and len(ref.cx) > 0     # the test saw all the physics
-    if params == "softening":
+    if params in ("softening", "plateau"):
         # ... and bonds on their softening branch (damaged, not broken)
         assert np.any((ref.pb_kap > 1.0) & (ref.pb_ok == 1))
     if threads > 1:

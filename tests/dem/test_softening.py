@@ -15,15 +15,15 @@ SIG = 3e8          # Pa
 GF = 5e4           # J/m^2: mu_f = 2 G_f k_n / sigma_c^2 = 22 / 11 at R = 0.1 / 0.2 mm
 
 
-def _law(gap, r, dus=0.0, dth=0.0, kap0=0.0, fs0=0.0, m0=0.0, gf=GF, tau=SIG):
+def _law(gap, r, dus=0.0, dth=0.0, kap0=0.0, fs0=0.0, m0=0.0, gf=GF, tau=SIG, psi=0.0):
     """bond_law on a bond of two discs of radius r along +x, opened by ``gap`` (m); returns its result tuple."""
     d0 = 2.0 * r
     knb = E_PB / (2.0 * r)
     return bond_law(d0 + gap, 1.0, 0.0, dus, dth, r, r, d0, 1e10 * 0.5, knb, 1.0, 0.5, 0.0, 0.0, 1.0, 1.0, SIG, tau,
-                    gf, True, False, 0.0, fs0, m0, kap0)
+                    gf, psi, True, False, 0.0, fs0, m0, kap0)
 
 
-def _pull(r, gf=GF, steps=4000, shear=False):
+def _pull(r, gf=GF, steps=4000, shear=False, psi=0.0):
     """Open (or shear) the bond monotonically in ``steps`` equal increments up to 1.2 delta_f; returns
     (openings, forces per m of the parallel bond, released energy, the step it broke, its mode)."""
     delta_f = 2.0 * gf / SIG
@@ -32,10 +32,10 @@ def _pull(r, gf=GF, steps=4000, shear=False):
     xs, fs_out = [0.0], [0.0]
     for k in range(1, steps + 1):
         if shear:
-            out = _law(0.0, r, dus=dx, kap0=kap, fs0=fs, m0=m, gf=gf)
+            out = _law(0.0, r, dus=dx, kap0=kap, fs0=fs, m0=m, gf=gf, psi=psi)
             force = -out[1]                           # F_y on B = F_s (t = (0, 1)); the open contact carries none
         else:
-            out = _law(k * dx, r, kap0=kap, gf=gf)
+            out = _law(k * dx, r, kap0=kap, gf=gf, psi=psi)
             force = -out[0]                           # F_x on B = -F_n; the unbonded contact carries no tension
         rel += out[12]
         xs.append(k * dx)
@@ -113,6 +113,89 @@ def test_a_bond_longer_than_the_snapback_limit_breaks_at_its_peak():
     assert xs[k_break] == pytest.approx(SIG / (E_PB / 2e-4), rel=1e-3)
     assert rel / area == pytest.approx(0.5 * SIG**2 * 2e-4 / E_PB, rel=2e-3)      # its elastic energy, > G_f
     assert rel / area > gf
+
+
+def _plateau_closed(xs, r, psi):
+    """Normal force per m of the bond with plateau fraction psi against its opening (docs/dem-softening.md):
+    k_n A x up to delta_0, sigma_c A up to delta_y = delta_0 mu_y, then linear to zero at delta_e = delta_0 mu_e,
+    mu_y = 1 + psi (mu_f - 1) / 2, mu_e = mu_y + (1 - psi) (mu_f - 1), mu_f = 2 G_f k_n / sigma_c^2."""
+    kn = E_PB / (2.0 * r)
+    area = 2.0 * r
+    d0_ = SIG / kn
+    muf = 2.0 * GF * kn / SIG**2
+    muy = 1.0 + 0.5 * psi * (muf - 1.0)
+    mue = muy + (1.0 - psi) * (muf - 1.0)
+    soft = SIG * area * (mue * d0_ - xs) / max((mue - muy) * d0_, 1e-300)
+    return np.where(xs <= d0_, kn * area * xs, np.where(xs <= muy * d0_, SIG * area, soft)), muy * d0_, mue * d0_
+
+
+@pytest.mark.parametrize("psi", [0.5, 1.0])
+@pytest.mark.parametrize("r", [1e-4, 2e-4])
+def test_plateau_holds_the_strength_then_softens_or_breaks(r, psi):
+    """The plateau: the force stays at sigma_c A from delta_0 to delta_y, then falls linearly to zero at
+    delta_e (psi < 1) or the bond breaks at delta_y (psi = 1: elastic-perfectly-plastic up to a limit opening)."""
+    xs, f, _, k_break, mode = _pull(r, psi=psi, steps=8000)
+    closed, dy, de = _plateau_closed(xs, r, psi)
+    live = xs < de * (1 - 1e-3)
+    assert np.allclose(f[live], closed[live], rtol=1e-9, atol=1e-9 * SIG * 2.0 * r)
+    plateau = (xs > SIG / (E_PB / (2.0 * r))) & (xs < dy * (1 - 1e-3))
+    assert plateau.sum() > 100 and np.allclose(f[plateau], SIG * 2.0 * r, rtol=1e-12)
+    assert mode == MODE_PB_TENSION
+    assert xs[k_break] == pytest.approx(de, rel=1e-3)
+    if psi == 1.0:
+        assert de == dy and f[k_break - 1] == pytest.approx(SIG * 2.0 * r, rel=1e-12)    # breaks from its peak
+
+
+@pytest.mark.parametrize("psi", [0.5, 1.0])
+@pytest.mark.parametrize("r", [1e-4, 1.6e-4, 2e-4])
+def test_plateau_energy_per_bond_area_is_the_fracture_energy(r, psi):
+    """Work per bond area to rupture and the released-energy bookkeeping: G_f at any disc size and plateau
+    fraction (the plateau takes from the softening what it adds)."""
+    area = 2.0 * r
+    xs, f, rel, k_break, _ = _pull(r, psi=psi, steps=8000)
+    work = np.trapezoid(f[:k_break + 1], xs[:k_break + 1])
+    assert work / area == pytest.approx(GF, rel=2e-3)
+    assert rel / area == pytest.approx(GF, rel=2e-3)
+
+
+def test_plateau_unloads_along_the_secant_and_reloads_onto_the_plateau():
+    """Unloading from the plateau is secant (a damage law: no plastic opening is kept, dem.bonds carries no
+    state for it), releases nothing, and reloading meets the plateau force again where it left it."""
+    r = 1e-4
+    kn = E_PB / (2.0 * r)
+    area = 2.0 * r
+    d0_ = SIG / kn
+    x1 = 2.0 * d0_                                  # on the plateau (mu_y = 1 + (mu_f - 1) / 2 = 6 here)
+    out = _law(x1, r, psi=1.0)
+    kap = out[9]
+    assert -out[0] == pytest.approx(SIG * area, rel=1e-12) and kap == pytest.approx(2.0, rel=1e-12)
+    half = _law(0.5 * x1, r, kap0=kap, psi=1.0)
+    assert -half[0] == pytest.approx(0.5 * SIG * area, rel=1e-12)
+    assert half[9] == kap and half[12] == 0.0
+    back = _law(x1, r, kap0=kap, psi=1.0)
+    assert -back[0] == pytest.approx(SIG * area, rel=1e-12) and back[12] == 0.0
+    more = _law(1.5 * x1, r, kap0=kap, psi=1.0)
+    assert -more[0] == pytest.approx(SIG * area, rel=1e-12) and more[12] > 0.0
+
+
+def test_plateau_fraction_zero_is_the_linear_softening_bit_for_bit():
+    """psi = 0 (the field's default) gives the law before the field existed: the limits are (1, mu_f) exactly and
+    the plateau secant is pb_secant to the last bit (tests/dem/test_kernels_equivalence.py runs it in a bend)."""
+    from dem.bonds import pb_plateau_limits, pb_secant, pb_secant_plateau
+    rng = np.random.default_rng(0)
+    for muf in np.concatenate(([1.0 + 1e-12, 2.0, 5.06], rng.uniform(1.0, 30.0, 200))):
+        muy, mue = pb_plateau_limits(muf, 0.0)
+        assert muy == 1.0 and mue == muf
+        for kap in np.concatenate(([0.0, 1.0, np.nextafter(1.0, 2.0)], rng.uniform(0.5, muf, 50))):
+            assert pb_secant_plateau(kap, muy, mue) == pb_secant(kap, muf)
+
+
+def test_plateau_fraction_outside_0_1_is_refused():
+    from dem import params as P
+    doc = P.load()[0]
+    doc["levels"]["coarse"]["matrix"]["pb_plateau_fraction"] = 1.5
+    with pytest.raises(ValueError, match=r"matrix\.pb_plateau_fraction = 1\.5: allowed >= 0 and <= 1"):
+        P.validate(doc)
 
 
 def test_strain_energy_of_a_softened_bond_is_its_secant_energy():
