@@ -6,7 +6,7 @@ killed study resumes where it stopped, and the table is written as JSON.
         --level coarse --level default --level fine --store out/fem-refine --out bench/fem_refine.json
 
 A level is a resolution name (``coarse``, ``default``, ``fine``) or ``NAME+eK``: that level with K
-segments per hexagon edge (the interface element length), everything else unchanged.
+segments on every hexagon edge (instead of its interface element length), everything else unchanged.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ def level_sizes(level: str):
     sizes = check_resolution(base)
     if edge:
         sizes["grain_edge_segments"] = int(edge)
+        sizes["h_interface_mm"] = float("inf")     # K segments on every edge, whatever its length
     return base, sizes
 
 

@@ -44,11 +44,17 @@ class GritResult:
     termination: str = ""
 
 
+#: segments per hexagon edge of the bend levels the grit mesh is derived from (the counts it was calibrated
+#: with, kept when the bend levels moved to an interface length, fem.mesh.RESOLUTIONS)
+GRIT_EDGE_BASE = {"coarse": 3, "default": 5, "fine": 10}
+
+
 def grit_resolution(resolution) -> dict:
     """The bend size field with finer interface segments (the pusher node needs a vertex near LH)."""
-    sizes = check_resolution(resolution)
-    sizes = dict(sizes)
-    sizes["grain_edge_segments"] = int(max(sizes["grain_edge_segments"], 4) * 3)
+    sizes = dict(check_resolution(resolution))
+    base = GRIT_EDGE_BASE[resolution] if isinstance(resolution, str) else int(sizes["grain_edge_segments"])
+    sizes["grain_edge_segments"] = max(base, 4) * 3     # 12 / 15 / 30 per edge
+    sizes["h_interface_mm"] = float("inf")
     sizes["h_grain"] = min(sizes["h_grain"], 0.04)
     return sizes
 

@@ -33,19 +33,39 @@ from cases.geometry import HexagonIndex
 from .errors import FEMInputError
 
 #: size field per resolution (mm): far field, band between the pins, near grains, under pins;
-#: ``band_half_mm``: half width of the refined band around midspan; ``grain_edge_segments``:
-#: segments per hexagon edge (sets the interface element length).
+#: ``band_half_mm``: half width of the refined band around midspan. Interface elements: every hexagon
+#: edge is split into ``max(grain_edge_segments, ceil(edge / h_interface_mm))`` segments, so
+#: ``h_interface_mm`` is the longest interface element (a length, the same for every grain size) and
+#: ``grain_edge_segments`` a floor. Default and fine resolve the interface: the Table 5 segment's TRS
+#: moved -10.3 % from 3 to 6 segments per edge and -2.2 % from 6 to 12 (0.026 mm), and at 12 it is
+#: the same on the coarse and the default bulk mesh (728.33 / 727.89 MPa, the same eleven grains
+#: debonding; bench/fem_refine.json, docs/validation-fem.md). Coarse keeps 3 per edge (0.106 mm on a
+#: 550 um grain): 4.5 times cheaper and 14 % high on that case, for quick looks and the tests.
 RESOLUTIONS: dict[str, dict[str, float]] = {
-    "coarse": dict(h_far=0.6, h_band=0.12, h_grain=0.12, h_contact=0.1, band_half_mm=3.0, grain_edge_segments=3),
-    "default": dict(h_far=0.4, h_band=0.06, h_grain=0.06, h_contact=0.06, band_half_mm=3.0, grain_edge_segments=5),
-    "fine": dict(h_far=0.25, h_band=0.03, h_grain=0.03, h_contact=0.03, band_half_mm=3.0, grain_edge_segments=10),
+    "coarse": dict(h_far=0.6, h_band=0.12, h_grain=0.12, h_contact=0.1, band_half_mm=3.0, grain_edge_segments=3,
+                   h_interface_mm=0.106),
+    "default": dict(h_far=0.4, h_band=0.06, h_grain=0.06, h_contact=0.06, band_half_mm=3.0, grain_edge_segments=3,
+                    h_interface_mm=0.027),
+    "fine": dict(h_far=0.25, h_band=0.03, h_grain=0.03, h_contact=0.03, band_half_mm=3.0, grain_edge_segments=3,
+                 h_interface_mm=0.016),
 }
+
+#: fields a size dict may leave out, with the value that then applies
+OPTIONAL_SIZES = {"h_interface_mm": float("inf")}
+
+
+def edge_segments(edge_mm: float, sizes: dict) -> int:
+    """Segments one hexagon edge of length ``edge_mm`` is split into (the interface elements)."""
+    n_min = int(sizes["grain_edge_segments"])
+    h_if = float(sizes.get("h_interface_mm", OPTIONAL_SIZES["h_interface_mm"]))
+    # 1e-9: an edge that is a whole number of h_if long is not split once more by rounding
+    return max(n_min, int(np.ceil(edge_mm / h_if - 1e-9)) if np.isfinite(h_if) else 0)
 
 
 def check_resolution(resolution) -> dict[str, float]:
     """Size parameters of a resolution level; ValueError naming the allowed ones."""
     if isinstance(resolution, dict):
-        missing = set(RESOLUTIONS["coarse"]) - set(resolution)
+        missing = set(RESOLUTIONS["coarse"]) - set(OPTIONAL_SIZES) - set(resolution)
         if missing:
             raise FEMInputError(f"resolution dict: missing field(s) {sorted(missing)}")
         return dict(resolution)
@@ -128,7 +148,6 @@ def _pslg(layout: Layout, sizes: dict):
     sp = layout.specimen
     L, H = sp.length_mm, sp.height_mm
     verts = layout.vertices_mm()
-    n_edge = int(sizes["grain_edge_segments"])
     # points that must be mesh vertices on the outer faces: corners, pin contact points
     face_pts = {
         "bottom": [0.0, L, *sp.support_x_mm],
@@ -149,6 +168,7 @@ def _pslg(layout: Layout, sizes: dict):
         ring: list[np.ndarray] = []
         for k in range(6):
             a, b = hexv[k], hexv[(k + 1) % 6]
+            n_edge = edge_segments(float(np.hypot(*(b - a))), sizes)
             ts = [j / n_edge for j in range(n_edge)]
             for face, coord, val in (("bottom", 1, 0.0), ("top", 1, H), ("left", 0, 0.0), ("right", 0, L)):
                 da, db = a[coord] - val, b[coord] - val

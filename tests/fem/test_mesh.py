@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cases import get_layout
-from fem.mesh import RESOLUTIONS, build_mesh, check_resolution
+from fem.mesh import RESOLUTIONS, build_mesh, check_resolution, edge_segments
 
 
 @pytest.fixture(scope="module")
@@ -66,3 +66,20 @@ def test_grit_block_has_the_exposed_grain():
 def test_bad_resolution_is_a_value_error():
     with pytest.raises(ValueError, match="allowed"):
         check_resolution("ultra")
+
+
+def test_interface_elements_have_the_level_length_whatever_the_grain_size():
+    # a hexagon of size s (across flats) has edges s / sqrt(3): 0.3175 mm at 550 um, 0.156 mm at 270 um
+    edge_550, edge_270 = 0.55 / np.sqrt(3), 0.27 / np.sqrt(3)
+    per_edge = {r: (edge_segments(edge_550, RESOLUTIONS[r]), edge_segments(edge_270, RESOLUTIONS[r]))
+                for r in RESOLUTIONS}
+    assert per_edge == {"coarse": (3, 3), "default": (12, 6), "fine": (20, 10)}
+    for r, (n550, n270) in per_edge.items():
+        assert edge_550 / n550 <= RESOLUTIONS[r]["h_interface_mm"] + 1e-12
+        assert edge_270 / n270 <= RESOLUTIONS[r]["h_interface_mm"] + 1e-12
+    # a size dict without the length splits by the count alone (the grit block, bench/fem_refine.py +eK)
+    counted = {k: v for k, v in RESOLUTIONS["default"].items() if k != "h_interface_mm"} | {"grain_edge_segments": 7}
+    assert edge_segments(edge_550, counted) == 7
+    # the mesh carries it: the Table 5 segment's interface elements at default are at most 0.027 mm long
+    fm = build_mesh(get_layout("verify-30-40-c50"), "default")
+    assert fm.interface.length_mm.max() <= RESOLUTIONS["default"]["h_interface_mm"] + 1e-9
