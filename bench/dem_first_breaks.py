@@ -79,8 +79,8 @@ def _neighbourhood(model, p, rad_mm=NEAR_MM) -> dict:
     sel_set = np.zeros(len(r), bool)
     sel_set[sel] = True
     nb = np.sum(sel_set[model.bi] & sel_set[model.bj])
-    return {"porosity": float(1.0 - np.sum(np.pi * r[sel] ** 2) / area), "coordination": float(2 * nb / max(len(sel), 1)),
-            "n_discs": int(len(sel))}
+    return {"porosity": float(1.0 - np.sum(np.pi * r[sel] ** 2) / area),
+            "coordination": float(2 * nb / max(len(sel), 1)), "n_discs": int(len(sel))}
 
 
 def _match_bonds(model):
@@ -90,7 +90,7 @@ def _match_bonds(model):
     return x[i] + (x[j] - x[i]) * (r[i] / (r[i] + r[j]))[:, None]
 
 
-def _seating(model, centre_mm, rp_mm, below: bool) -> dict:
+def _seating(model, centre_mm, rp_mm) -> dict:
     """How a pin seats on the bar: the surface gaps |x - c| - r - r_p of the discs nearest the pin (um, relative
     to the smallest), how many lie within 1 and 5 um of the first contact, and the first disc's radius."""
     x, r = model.x / MM, model.r / MM
@@ -99,7 +99,8 @@ def _seating(model, centre_mm, rp_mm, below: bool) -> dict:
     order = np.argsort(gap)[:8]
     rel = (gap[order] - gap[order[0]]) * 1e3
     return {"gaps_um": [float(v) for v in rel], "within_1um": int(np.sum(rel <= 1.0)),
-            "within_5um": int(np.sum(rel <= 5.0)), "first_disc_r_over_mean": float(r[order[0]] / (model.mean_radius / MM)),
+            "within_5um": int(np.sum(rel <= 5.0)),
+            "first_disc_r_over_mean": float(r[order[0]] / (model.mean_radius / MM)),
             "first_disc_x_mm": float(x[order[0], 0])}
 
 
@@ -168,14 +169,14 @@ def analyse(rec, n_first: int) -> dict:
         f_at = float(np.interp(tr, defl, force))           # the pin travel rises monotonically
         row["first_breaks"].append({
             "x_mm": b["x_mm"], "y_mm": b["y_mm"], "where": where(b["x_mm"], b["y_mm"], spec), "mode": b["mode"],
-            "family": b["family"], "travel_mm": tr, "force_over_peak": None if f_at is None else f_at / rec.peak_force_n,
+            "family": b["family"], "travel_mm": tr, "force_over_peak": f_at / rec.peak_force_n,
             "moment_over_midspan": max(0.0, 1.0 - abs(b["x_mm"] - 0.5 * spec.length_mm) / (0.5 * spec.span_mm)),
             "match_mm": float(np.hypot(*(cp[m] - p))), "r_a_over_mean": float(ra / rm), "r_b_over_mean": float(rb / rm),
             "bond_r_over_mean": float(min(ra, rb) / rm), "near": _neighbourhood(model, p)})
     pins = spec.pin_centres_mm()
     rp = spec.pin_radius_mm
-    row["load_pin"] = _seating(model, pins["load"], rp, below=False)
-    row["supports"] = {k_: _seating(model, pins[k_], rp, below=True) for k_ in ("support_left", "support_right")}
+    row["load_pin"] = _seating(model, pins["load"], rp)
+    row["supports"] = {k_: _seating(model, pins[k_], rp) for k_ in ("support_left", "support_right")}
     row["tension_face_middle_third"] = _face(model, spec)
     row["packing"] = {"porosity": model.stats["porosity"], "coordination": model.stats["coordination"]}
     row["loosest_window_in_tension"] = loosest_window(model, spec)
@@ -226,7 +227,7 @@ def _print(rows, summ):
         f = r["first_breaks"][0] if r["first_breaks"] else None
         line = f"seed {r['seed']}: TRS {r['trs_mpa']:7.1f} MPa, peak at {r['travel_at_peak_mm']:.2f} mm"
         if f:
-            fo = "-" if f["force_over_peak"] is None else f"{f['force_over_peak']:.2f}"
+            fo = f"{f['force_over_peak']:.2f}"
             line += (f"; first break ({f['x_mm']:.2f}, {f['y_mm']:.2f}) mm {f['where']}, {f['mode']}, at "
                      f"{f['travel_mm']:.2f} mm ({fo} of peak), M/M_mid {f['moment_over_midspan']:.2f}, bond R/r_mean "
                      f"{f['bond_r_over_mean']:.2f} (discs {f['r_a_over_mean']:.2f} / {f['r_b_over_mean']:.2f}), "

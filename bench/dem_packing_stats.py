@@ -3,12 +3,16 @@
     PYTHONPATH=. python bench/dem_packing_stats.py run --case matrix --level coarse --seeds 8
                                                    [--params FILE] [--cache DIR] [--out bench/dem_packing_stats.json]
     PYTHONPATH=. python bench/dem_packing_stats.py cache [DIR] [--case matrix] [--level coarse]
+                                                   [--hash PREFIX --label L [--out FILE]]
 
 ``run`` makes the bends (``dtrs run CASE --solver dem --seed N`` for N = 0 .. seeds-1; with ``--cache`` each
 finished record is kept, so a rerun resumes) and writes one row to the JSON file (appended, keyed by the
 parameter hash). ``cache`` reads the bend records a calibration left in its run cache (default
 dem.calibrate.default_cache_dir()) and prints the same statistics for each parameter set it finds there:
-the calibration's TRS iterates, per packing, without rerunning anything.
+the calibration's TRS iterates, per packing, without rerunning anything; with ``--label`` it also writes the
+set whose params_hash starts with ``--hash`` to the JSON file as a row (its per-seed records, the law read from
+the record's matrix family where the cache knows it, else as labelled), so that sets of several caches compare
+in one file.
 """
 
 from __future__ import annotations
@@ -67,6 +71,9 @@ def main(argv=None) -> int:
     c.add_argument("dir", nargs="?", default=None)
     c.add_argument("--case", default="matrix")
     c.add_argument("--level", default="coarse")
+    c.add_argument("--hash", default="", help="params_hash prefix of the set to write (with --label)")
+    c.add_argument("--label", default=None, help="write the set --hash names to --out under this label")
+    c.add_argument("--out", default=str(Path(__file__).with_name("dem_packing_stats.json")))
     a = ap.parse_args(argv)
     from cases import ResultRecord, atomic_write_text, get_layout
     if a.mode == "cache":
@@ -83,6 +90,23 @@ def main(argv=None) -> int:
             rows.sort(key=lambda x: x["seed"])
             soft = rows[0]["softening_bonds"].get("n", 0)
             _print(f"{h[:12]} ({'softening' if soft else 'brittle'})", stats(rows))
+        if a.label is not None:
+            match = [h for h in groups if h.startswith(a.hash)]
+            if len(match) != 1:
+                ap.error(f"--hash {a.hash!r} matches {len(match)} parameter sets in {d}: {[h[:12] for h in match]}")
+            rows = groups[match[0]]
+            st = stats(rows)
+            if len(rows) >= 2 and all(x["trs_mpa"] is not None for x in rows):
+                st["trs_mpa_min"], st["trs_mpa_max"] = min(st["trs_mpa"]), max(st["trs_mpa"])
+            out = Path(a.out)
+            doc = json.loads(out.read_text()) if out.exists() else {"runs": []}
+            doc["runs"] = [x for x in doc["runs"] if x.get("label") != a.label]
+            doc["runs"].append({"label": a.label, "case": a.case, "level": a.level, "cache": str(d),
+                                "params_hash": match[0], "command": " ".join(sys.argv),
+                                "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                                "per_seed": rows, **{k: v for k, v in st.items() if k not in ("seeds",)}})
+            atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
+            print(f"wrote {a.label!r} to {out}")
         return 0
     from dem.api import run
     rows = []

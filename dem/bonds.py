@@ -205,7 +205,8 @@ def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
     d0, kn, knb: the bond's distance at bonding (m), its contact's normal stiffness (N/m) and its parallel
     bond's per area (N/m^3) (:func:`bond_constants`); knks ... pbgf: the family's table values (contact
     kn/ks, friction, contact-bond strengths Pa, lambda, parallel-bond kn/ks, strengths Pa, fracture energy
-    J/m^2, plateau fraction). pb, bonded: whether the parallel bond and the contact bond are intact before the step; cfs0:
+    J/m^2, plateau fraction). pb, bonded: whether the parallel bond and the contact bond are intact before the step;
+    cfs0:
     the contact's shear force (N/m), pbfs0, pbm0: the parallel bond's effective (undamaged) shear force and
     moment, kap0: its damage history (max failure index so far), all before the step.
 

@@ -36,8 +36,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBGF, C_PBKNKS, C_PBPSI, C_PBSIG, C_PBTAU, K_D0, K_KN,
-                    K_KNB, bond_law, bond_pass, pair_kinematics, twin)
+from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBGF, C_PBKNKS, C_PBPSI, C_PBSIG, C_PBTAU, K_D0,
+                    K_KN, K_KNB, bond_law, bond_pass, pair_kinematics, twin)
 from .contacts import contact_law, pair_family, wall_overlap
 from .kick import (add_clear_flat, drift_clumps_in, kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
                    place_clump_members_in, sum4, zero_flat)
@@ -162,8 +162,8 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
                 d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB],
                 table[fm, C_KNKS],
                 table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], table[fm, C_PBPSI], pb, bonded, g_c_fs[rb, b],
-                g_pb_fs[rb, b], g_pb_m[rb, b], g_pb_kap[rb, b])
+                table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], table[fm, C_PBPSI], pb, bonded,
+                g_c_fs[rb, b], g_pb_fs[rb, b], g_pb_m[rb, b], g_pb_kap[rb, b])
             xa = gx[rb, i, 0]
             ya = gx[rb, i, 1]
         else:
@@ -175,8 +175,8 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
                 d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB],
                 table[fm, C_KNKS],
                 table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], table[fm, C_PBPSI], pb, bonded, c_fs[b], pb_fs[b],
-                pb_m[b], pb_kap[b])
+                table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], table[fm, C_PBPSI], pb, bonded, c_fs[b],
+                pb_fs[b], pb_m[b], pb_kap[b])
             xa = x[2 * i]
             ya = x[2 * i + 1]
         if fl & WRITE:
