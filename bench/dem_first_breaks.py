@@ -1,7 +1,7 @@
 """Where and how the DEM matrix bar starts to break, packing by packing, and what is special about the weak ones.
 
     PYTHONPATH=. python bench/dem_first_breaks.py run [--params FILE] [--seeds 0-7] [--cache DIR] [--label L]
-    PYTHONPATH=. python bench/dem_first_breaks.py cache DIR [--hash PREFIX] [--label L]
+    PYTHONPATH=. python bench/dem_first_breaks.py cache DIR [--hash PREFIX] [--packing stratified] [--label L]
     ... [--level coarse] [--first 5] [--out bench/dem_first_breaks.json]
 
 ``run`` makes the bends (``dtrs run matrix --solver dem --seed N``, the shipped parameters unless ``--params``;
@@ -261,6 +261,8 @@ def main(argv=None) -> int:
     c = sub.add_parser("cache")
     c.add_argument("dir")
     c.add_argument("--hash", default="", help="params_hash prefix of the set to read (default: the only one)")
+    c.add_argument("--packing", choices=("shipped", "stratified"), default="shipped",
+                   help="the packing the records were run on: stratified for bench/dem_stratified_bends.py's")
     for p_ in (r, c):
         p_.add_argument("--level", default="coarse")
         p_.add_argument("--first", type=int, default=5)
@@ -286,6 +288,11 @@ def main(argv=None) -> int:
             ap.error(f"{a.dir}: {len(hashes)} parameter sets with TRS records match --hash {a.hash!r}: "
                      f"{[h[:12] for h in hashes]}; name one")
         recs.sort(key=lambda x: x.seed)
+    if getattr(a, "packing", "shipped") == "stratified":
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from dem import model as M
+        from dem_packing_voids import stratified_packing
+        M.pack_box_cached = lambda w, h, rm, q, sd, max_iter: stratified_packing(w, h, rm, q, sd, max_iter)
     rows = [analyse(x, a.first) for x in recs]
     summ = summarise(rows)
     _print(rows, summ)
