@@ -41,6 +41,7 @@ def main(argv=None):
     from cases.measured import load_measured
     from compare.diagnose.pipeline import diagnose
     from compare.diagnose.report import write
+    from compare.store import Store
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solver", choices=("fem", "dem"), default="fem")
@@ -64,9 +65,10 @@ def main(argv=None):
                  layout_seeds=2, refine_cases=1, workers=args.workers, scheduler=args.scheduler, screen=args.screen)
     wall = time.perf_counter() - t0
     j = write(d, tmp / "out")
-    n_runs = sum(1 for p in store.iterdir() if (p / "result.json").is_file())
+    n_runs = sum(1 for e in Store(store).entries() if e.finished)
     row = {"solver": args.solver, "cases": args.cases, "screen": args.screen, "workers": args.workers,
            "mechanisms": d.settings["mechanisms"], "wall_s": wall, "model_runs_in_store": n_runs,
+           "runs": d.runs,
            "store": str(store), "verdict": j["verdict"], "target_s": 900 if args.solver == "fem" else 3600,
            "met": wall <= (900 if args.solver == "fem" else 3600),
            "load_average_start": load0, "load_average_end": os.getloadavg(),

@@ -23,7 +23,8 @@ def add_parser(sub) -> None:
     p.add_argument("--solver", choices=("dem", "fem"), default="fem")
     p.add_argument("--resolution", choices=list(RESOLUTIONS), default="coarse")
     p.add_argument("--out", required=True, metavar="DIR", help="where the diagnosis files go")
-    p.add_argument("--store", metavar="DIR", help="model-run store (default: DIR/runs); runs found there are reused")
+    p.add_argument("--store", metavar="DIR", help="the result store (compare/store.py, shared with `dtrs compare`; default: $DTRS_STORE, else "
+                        "DIR/store); runs found there are reused")
     p.add_argument("--mechanisms", metavar="NAME,...",
                    help=f"a subset of the catalogue (default all: {','.join(MECHANISMS)}); 'none': only the "
                         "discrepancy test")
@@ -66,7 +67,9 @@ def cmd_diagnose(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise DiagnoseError(f"--workers = {args.workers}: allowed an integer >= 1")
     out = Path(args.out)
-    store = Path(args.store) if args.store else out / "runs"
+    from compare.store import store_root
+
+    store = Path(args.store) if args.store else store_root(out)
     d = diagnose(rows, solver=args.solver, resolution=args.resolution, store=store, mechanisms=mechs,
                  layout_seeds=args.layout_seeds, refine_cases=args.refine_cases, assumed_cv=args.assumed_cv,
                  scheduler=args.scheduler, workers=args.workers, bootstrap=args.bootstrap, seed=args.seed,

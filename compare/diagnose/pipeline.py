@@ -29,7 +29,7 @@ from cases.measured import Measurement
 from cases.spec import format_spec, parse_spec
 
 from . import stats
-from .runs import base_constants, extended_params, model_run, solver_params
+from .runs import base_constants, model_run, run_inputs, solver_params
 from .screen import SCREEN_GRID, Surrogate, theta_nodes
 
 
@@ -106,17 +106,12 @@ def _value(rec, fld: str) -> float:
 
 # ------------------------------------------------------------------ running
 def _job(job):
-    """One model run (module level so that dask can ship it): returns the record's value."""
+    """One model run (module level so that dask can ship it): (the record's value, the extension's fixture
+    compliance lever or None, whether the store already held the run)."""
     case, mech, theta, solver, test, resolution, store, fld = job
-    layout = get_layout(case)
-    params = solver_params(solver, resolution)
-    if mech is None:
-        rec, _ = model_run(layout, solver, test, resolution, params, store)
-        return _value(rec, fld), None
-    ext = extend(layout, mech, theta, base_constants(solver, params, resolution))
-    rec, _ = model_run(ext.layout, solver, test, resolution, extended_params(solver, params, ext, resolution),
-                       store)
-    return _value(rec, fld), ext.levers.fixture_compliance_factor
+    lay, params, ext = run_inputs(get_layout(case), mech, theta, solver, resolution)
+    rec, reused = model_run(lay, solver, test, resolution, params, store)
+    return _value(rec, fld), (None if ext is None else ext.levers.fixture_compliance_factor), reused
 
 
 def run_jobs(jobs: list, scheduler: str | None = None, workers: int | None = None, progress: bool = True,
@@ -193,6 +188,7 @@ class Diagnosis:
     rerun: dict
     notes: list[str]
     settings: dict
+    runs: dict = field(default_factory=dict)  # model_runs, reused (found in the store), computed
 
 
 def prepare_rows(measured: list[Measurement], solver: str, assumed_cv: float | None) -> tuple[list[Row], list[dict]]:
@@ -291,12 +287,13 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         print(f"diagnose: {len(jobs)} model runs (stored ones are reused) in {store}", flush=True)
     scratch_root = store if scratch_root is None else scratch_root
     values = run_jobs(jobs, scheduler, workers, progress, scratch_root)
+    runs = {"model_runs": len(values), "reused": sum(1 for v in values if v[2])}
 
     k_matrix = None
     fine = {}
     screened = {}
     per_layout: dict[int, list[float]] = {}
-    for w, (val, comp) in zip(where, values):
+    for w, (val, comp, _) in zip(where, values):
         if isinstance(w, int):
             per_layout.setdefault(w, []).append(val)
         elif w[0] == "fine":
@@ -364,8 +361,9 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         jobs = [(rows[k].case, sel.cause, theta, solver, rows[k].test, resolution, str(store), rows[k].field)
                 for k in idx]
         vals = run_jobs(jobs, scheduler, workers, progress, scratch_root)
+        runs = {"model_runs": runs["model_runs"] + len(vals), "reused": runs["reused"] + sum(1 for v in vals if v[2])}
         full = []
-        for (val, comp), k in zip(vals, idx):
+        for (val, comp, _), k in zip(vals, idx):
             if comp and rows[k].field == "stiffness_n_per_mm":
                 val = 1.0 / (1.0 / val + comp / k_matrix)
             full.append(val)
@@ -380,4 +378,5 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                 "alpha": stats.ALPHA, "seed": seed,
                 "store": str(store), "features": list(FEATURES),
                 "screen_grid": {m: _nodes(m, screen).tolist() for m in mechanisms}}
-    return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings)
+    runs["computed"] = runs["model_runs"] - runs["reused"]
+    return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings, runs)

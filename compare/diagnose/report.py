@@ -38,6 +38,7 @@ def to_dict(d) -> dict:
                   "s_layout": r.s_layout,
                   "baseline_layouts": r.layouts, "source": r.source} for r in d.rows],
         "test_rows": len(test), "not_modelled": d.not_modelled, "notes": d.notes, "settings": d.settings,
+        "runs": d.runs,
     }
 
 

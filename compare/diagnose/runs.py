@@ -1,17 +1,15 @@
-"""Model runs for the diagnosis: the baseline and the extended models, cached on disk.
+"""Model runs for the diagnosis: the baseline and the extended models, through the one result store.
 
-:func:`model_run` is the one place that decides where a run is stored and whether a stored
-one is reused: ``compare.runner.run_case`` with one out folder per distinct input (layout
-content, solver, test, resolution and parameter content); run_case reuses a record only if the
-solver's code hash matches too. Repointing it at ``compare.store.Store`` is a change of this
-function alone.
+Every run goes through :class:`compare.store.Store` (the store ``dtrs compare`` and ``dtrs series`` use): an
+entry is keyed by the layout's content, solver, test, resolution, seed, the parameters' content and the hash of
+the solver's code, so a run the diagnosis made is found by any other command and the other way round, and a
+rerun with a full store recomputes nothing. An extended model is a layout (its per-grain levers) and a parameter
+set (its global levers): both enter the key, so each mechanism value is its own entry.
 """
 
 from __future__ import annotations
 
 import copy
-import hashlib
-import json
 from pathlib import Path
 
 from cases import Layout, ResultRecord
@@ -20,6 +18,8 @@ from cases.mechanisms import (Base, Extension, dem_base, dem_params, extend, fem
 QUANTITY_FIELDS = {"trs_mpa": "trs_mpa", "stiffness_n_per_mm": "stiffness_n_per_mm",
                    "critical_force_n": "critical_force_n", "peak_force_n": "peak_force_n"}
 TEST_OF = {"trs_mpa": "bend", "stiffness_n_per_mm": "bend", "peak_force_n": "bend", "critical_force_n": "grit_shear"}
+#: the diagnosis's runs use one seed per layout (the layout spread comes from other layouts of the recipe)
+SEED = 0
 
 
 def solver_params(solver: str, resolution: str = "coarse") -> dict:
@@ -43,30 +43,37 @@ def extended_params(solver: str, params: dict, ext: Extension, resolution: str =
     return p
 
 
-def _key(layout: Layout, solver: str, test: str, resolution: str, params: dict) -> str:
-    text = json.dumps({"layout": layout.content_hash(), "solver": solver, "test": test, "res": resolution,
-                       "params": {k: v for k, v in params.items() if k != "provenance"}}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
+def run_inputs(layout: Layout, mechanism: str | None, theta, solver: str, resolution: str,
+               params: dict | None = None) -> tuple[Layout, dict, Extension | None]:
+    """What a run of the baseline (mechanism None) or of the extended model at theta is given: the layout,
+    the parameter set and the extension (None for the baseline)."""
+    params = params if params is not None else solver_params(solver, resolution)
+    if mechanism is None:
+        return layout, params, None
+    ext = extend(layout, mechanism, theta, base_constants(solver, params, resolution))
+    return ext.layout, extended_params(solver, params, ext, resolution), ext
 
 
 def model_run(layout: Layout, solver: str, test: str, resolution: str, params: dict, store: str | Path,
               scheduler=None) -> tuple[ResultRecord, bool]:
-    """Run (or reuse from ``store``) one test; returns (record, reused)."""
-    from compare.runner import run_case
+    """Run (or reuse from the store at ``store``) one test; returns (record, reused)."""
+    from compare.store import Store
 
-    out = Path(store) / f"{solver}-{test}-{resolution}-{_key(layout, solver, test, resolution, params)}"
-    return run_case(layout, solver, test=test, resolution=resolution, params=params, out_dir=out,
-                    progress=False, vtk=False)
+    rec, reused, _ = Store(store).run(layout, solver, test=test, resolution=resolution, seed=SEED, params=params,
+                                      progress=False, vtk=False)
+    return rec, reused
+
+
+def is_stored(layout: Layout, solver: str, test: str, resolution: str, params: dict, store: str | Path) -> bool:
+    """Whether the store at ``store`` holds this run finished (by the current code and parameters)."""
+    from compare.store import Store, run_key
+
+    return Store(store).get(run_key(layout, solver, test, resolution, SEED, params)) is not None
 
 
 def run_extension(layout: Layout, mechanism: str | None, theta, solver: str, test: str, resolution: str,
                   store: str | Path, params: dict | None = None) -> tuple[ResultRecord, Extension | None]:
     """The baseline (mechanism None) or the model extended by a mechanism at theta, run or reused."""
-    params = params if params is not None else solver_params(solver, resolution)
-    if mechanism is None:
-        rec, _ = model_run(layout, solver, test, resolution, params, store)
-        return rec, None
-    ext = extend(layout, mechanism, theta, base_constants(solver, params, resolution))
-    rec, _ = model_run(ext.layout, solver, test, resolution, extended_params(solver, params, ext, resolution),
-                       store)
+    lay, p, ext = run_inputs(layout, mechanism, theta, solver, resolution, params)
+    rec, _ = model_run(lay, solver, test, resolution, p, store)
     return rec, ext

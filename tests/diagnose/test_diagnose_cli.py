@@ -20,12 +20,12 @@ def _csv(tmp_path, rows):
 def test_diagnose_end_to_end_fem(tmp_path, capsys):
     csv = _csv(tmp_path, [(GRITS[0], "critical_force_n", 60.0, 3.0, 10), (GRITS[1], "critical_force_n", 58.0, 3.0, 10)])
     out, store = tmp_path / "out", tmp_path / "store"
-    rc = main(["diagnose", str(csv), "--solver", "fem", "--mechanisms", "shear_weak_interface", "--screen", "far",
-               "--layout-seeds", "1", "--no-grit-orientations", "--refine-cases", "0", "--bootstrap", "99",
-               "--store", str(store),
-               "--out", str(out), "--quiet"])
-    assert rc == 0
+    argv = ["diagnose", str(csv), "--solver", "fem", "--mechanisms", "shear_weak_interface", "--screen", "far",
+            "--layout-seeds", "1", "--no-grit-orientations", "--refine-cases", "0", "--bootstrap", "99",
+            "--store", str(store), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
     j = json.loads((out / "diagnosis.json").read_text())
+    assert j["runs"]["computed"] > 0
     for key in ("discrepancy", "cause", "verdict", "candidates", "rmse_baseline", "rmse_extended"):
         assert key in j
     assert isinstance(j["discrepancy"], bool) and isinstance(j["verdict"], str) and j["verdict"]
@@ -41,6 +41,17 @@ def test_diagnose_end_to_end_fem(tmp_path, capsys):
         rec, reused = model_run(get_layout(r["case"]), "fem", "grit_shear", "coarse", solver_params("fem"), store)
         assert reused and rec.critical_force_n == pytest.approx(r["baseline"], rel=1e-12)
         assert r["residual"] == pytest.approx(r["value"] - r["baseline"])
+    # the runs are entries of the one result store (compare.store, keyed by layout, solver, test, resolution,
+    # parameters, seed and code), and a second call with the full store recomputes nothing
+    from compare.store import Store
+
+    entries = Store(store).entries()
+    assert entries and all(e.finished and e.current and e.folder.startswith("fem/") for e in entries)
+    assert main(argv) == 0
+    j2 = json.loads((out / "diagnosis.json").read_text())
+    assert j2["runs"]["computed"] == 0 and j2["runs"]["reused"] == j2["runs"]["model_runs"] == j["runs"]["model_runs"]
+    assert j2["verdict"] == j["verdict"] and j2["rmse_baseline"] == j["rmse_baseline"]
+    assert len(Store(store).entries()) == len(entries)
     html = (out / "diagnosis.html").read_text()
     assert "data:image/png;base64," in html and "src='http" not in html and 'src="http' not in html
     assert j["verdict"] in (out / "diagnosis.md").read_text()
@@ -56,7 +67,7 @@ def test_diagnose_bad_input_exits_2(tmp_path, capsys, extra, match):
     rc = main(["diagnose", str(csv), "--out", str(tmp_path / "o")] + extra)
     assert rc == 2
     assert match in capsys.readouterr().err
-    assert not (tmp_path / "o" / "runs").exists()  # refused before any run
+    assert not (tmp_path / "o" / "store").exists()  # refused before any run
 
 
 def test_diagnose_only_calibration_rows_exits_2(tmp_path, capsys):

@@ -62,9 +62,8 @@ def _one(job):
 
 
 def _stored(job) -> bool:
-    """Whether the store holds the finished run of job (the same test run_case does)."""
-    from cases.mechanisms import extend
-    from compare.diagnose.runs import _key, base_constants, extended_params
+    """Whether the store holds the finished run of job (compare.store's key)."""
+    from compare.diagnose.runs import is_stored, run_inputs
 
     case, mech, theta, role, store = job
     layout, p = CASES[case](), solver_params("fem")
@@ -72,9 +71,8 @@ def _stored(job) -> bool:
         p = copy.deepcopy(p)
         p["matrix"]["ft_mpa"] *= OUTSIDE_FT_FACTOR
     elif mech is not None:
-        ext = extend(layout, mech, theta, base_constants("fem", p))
-        layout, p = ext.layout, extended_params("fem", p, ext)
-    return (Path(store) / f"fem-bend-coarse-{_key(layout, 'fem', 'bend', 'coarse', p)}" / "result.json").is_file()
+        layout, p, _ = run_inputs(layout, mech, theta, "fem", "coarse", p)
+    return is_stored(layout, "fem", "bend", "coarse", p, store)
 
 
 def main(argv=None):
