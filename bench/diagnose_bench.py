@@ -15,9 +15,11 @@ and the machine.
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -46,7 +48,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solver", choices=("fem", "dem"), default="fem")
     ap.add_argument("--cases", type=int, default=12)
-    ap.add_argument("--screen", choices=("all", "far"), default="all")
+    ap.add_argument("--screen", choices=("all", "far", "adaptive"), default="all")
     ap.add_argument("--workers", type=int)
     ap.add_argument("--scheduler")
     ap.add_argument("--store")
@@ -59,6 +61,7 @@ def main(argv=None):
         f'"{c}",trs_mpa,900,40,10,synthetic (benchmark)\n' for c in CASES[:args.cases]))
     store = Path(args.store) if args.store else tmp / "runs"
     mechs = args.mechanisms.split(",") if args.mechanisms else None
+    store_empty = not any(e.finished for e in Store(store).entries())
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     d = diagnose(load_measured(csv), solver=args.solver, resolution="coarse", store=store, mechanisms=mechs,
@@ -66,7 +69,13 @@ def main(argv=None):
     wall = time.perf_counter() - t0
     j = write(d, tmp / "out")
     n_runs = sum(1 for e in Store(store).entries() if e.finished)
-    row = {"solver": args.solver, "cases": args.cases, "screen": args.screen, "workers": args.workers,
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip())
+    row = {"date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+           "commit": commit, "worktree_dirty": dirty, "store_was_empty": store_empty,
+           "threads": {v: os.environ.get(v) for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")},
+           "solver": args.solver, "cases": args.cases, "screen": args.screen, "workers": args.workers,
            "mechanisms": d.settings["mechanisms"], "wall_s": wall, "model_runs_in_store": n_runs,
            "runs": d.runs,
            "store": str(store), "verdict": j["verdict"], "target_s": 900 if args.solver == "fem" else 3600,

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import importlib
 import os
 import warnings
@@ -176,13 +177,21 @@ def solver_threads(n: int | None = None):
 
 
 def available() -> dict[str, bool]:
-    """Which backends import here."""
+    """Which backends import here (looked up once per process)."""
+    return dict(_available())
+
+
+@functools.lru_cache(maxsize=None)
+def _available() -> dict[str, bool]:
     out = {"superlu": True}
     for name, module in (("pardiso", "pypardiso"), ("cholmod", "sksparse.cholmod"), ("qdldl", "qdldl")):
         try:
             mod = importlib.import_module(module)
             if name == "pardiso":
-                mod.PyPardisoSolver()  # pypardiso imports without MKL and fails here
+                ps = mod.PyPardisoSolver()  # pypardiso imports without MKL and fails here
+                # without PYPARDISO_MKL_RT every PyPardisoSolver() searches sys.prefix for mkl_rt (about 1 s
+                # each, several per bend run): name the library it found once
+                os.environ.setdefault("PYPARDISO_MKL_RT", ps.libmkl._name)
             out[name] = True
         except (ImportError, OSError):
             out[name] = False

@@ -154,10 +154,36 @@ def _no_op(layout, mech, theta, solver, params, resolution) -> bool:
             and lv.fixture_compliance_factor == 0.0)
 
 
+#: adaptive screening: mechanisms whose first-stage (far-end, linear surrogate) single p-value is below LEAD_P
+#: are the leading candidates, at most LEAD_MAX of them by score; only they get the rest of the grid
+LEAD_P = 0.2
+LEAD_MAX = 2
+
+
 def _nodes(m: str, screen: str) -> np.ndarray:
     if screen == "all":
         return theta_nodes(m)
     return np.array(sorted((MECHANISMS[m].fitted.null, float(SCREEN_GRID[m][-1]))), float)
+
+
+SCREENS = ("all", "far", "adaptive")
+
+
+def _screen_jobs(rows, m, values, solver, params, resolution, store, where):
+    """Screening jobs of mechanism m at the given values on every test row (a run that cannot change a case
+    is skipped: its effect is zero)."""
+    jobs = []
+    for v in values:
+        if v == MECHANISMS[m].fitted.null:
+            continue
+        for k, r in enumerate(rows):
+            if r.role != "test":
+                continue
+            if _no_op(get_layout(r.case), m, float(v), solver, params, resolution):
+                continue
+            jobs.append((r.case, m, float(v), solver, r.test, resolution, str(store), r.field))
+            where.append(("scr", m, float(v), k))
+    return jobs
 
 
 # ------------------------------------------------------------------ features
@@ -214,10 +240,12 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
              numerical_rel: float | None = None, grit_orientations: bool = True,
              scratch_root: str | Path | None = None) -> Diagnosis:
     """The whole diagnosis of measured rows (see the module docstring); ``screen``: "all" runs every value of
-    the screening grid, "far" only its far end (a linear surrogate, half the screening runs); ``scratch_root``:
+    the screening grid, "far" only its far end (a linear surrogate, half the screening runs), "adaptive" the far
+    end first and the rest of the grid only for the leading candidates (:data:`LEAD_P`, :data:`LEAD_MAX`);
+    ``scratch_root``:
     where a local dask cluster keeps its scratch space (``scratch_root/.dask-scratch``; default the store)."""
-    if screen not in ("all", "far"):
-        raise DiagnoseError(f"screen = {screen!r}: allowed 'all' or 'far'")
+    if screen not in SCREENS:
+        raise DiagnoseError(f"screen = {screen!r}: allowed {list(SCREENS)}")
     if solver not in ("fem", "dem"):
         raise DiagnoseError(f"solver = {solver!r}: allowed ['dem', 'fem']")
     mechanisms = list(MECHANISMS) if mechanisms is None else list(mechanisms)
@@ -264,21 +292,11 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
     for k in refine:
         jobs.append((rows[k].case, None, None, solver, rows[k].test, FINER[resolution], str(store), rows[k].field))
         where.append(("fine", k))
-    # 3. screening jobs
-    scr = []
+    # 3. screening jobs (adaptive: the far end first)
+    first = "far" if screen == "adaptive" else screen
+    nodes_of = {m: _nodes(m, first) for m in mechanisms}
     for m in mechanisms:
-        for v in _nodes(m, screen):
-            if v == MECHANISMS[m].fitted.null:
-                continue
-            for k, r in enumerate(rows):
-                if r.role != "test":
-                    continue
-                lay = get_layout(r.case)
-                if _no_op(lay, m, float(v), solver, params, resolution):
-                    continue
-                jobs.append((r.case, m, float(v), solver, r.test, resolution, str(store), r.field))
-                where.append(("scr", m, float(v), k))
-                scr.append(len(jobs) - 1)
+        jobs += _screen_jobs(rows, m, nodes_of[m], solver, params, resolution, store, where)
     needs_matrix = any(r.field == "stiffness_n_per_mm" for r in test_rows) and "stiff_matrix" in mechanisms
     if needs_matrix:
         jobs.append(("matrix", None, None, solver, "bend", resolution, str(store), "stiffness_n_per_mm"))
@@ -327,9 +345,9 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
 
     # surrogates on the test rows
     idx = [k for k, r in enumerate(rows) if r.role == "test"]
-    surrogates = {}
-    for m in mechanisms:
-        nodes = _nodes(m, screen)
+
+    def surrogate(m):
+        nodes = nodes_of[m]
         rel = np.zeros((nodes.size, len(idx)))
         for a, v in enumerate(nodes):
             for c, k in enumerate(idx):
@@ -338,7 +356,9 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                     if comp and rows[k].field == "stiffness_n_per_mm":
                         val = 1.0 / (1.0 / val + comp / k_matrix)
                     rel[a, c] = val / rows[k].layouts[0] - 1.0  # the effect on the first layout
-        surrogates[m] = Surrogate(m, nodes, rel)
+        return Surrogate(m, nodes, rel)
+
+    surrogates = {m: surrogate(m) for m in mechanisms}
     y = np.array([rows[k].value for k in idx])
     b = np.array([rows[k].baseline for k in idx])
     sig = np.array([math.sqrt((rows[k].sem or 0.0) ** 2 + rows[k].s_num ** 2 + rows[k].s_layout ** 2) for k in idx])
@@ -348,6 +368,27 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                             "pass --assumed-cv, --layout-seeds >= 2 or --refine-cases >= 1")
     feats = np.array([layout_features(rows[k].case) + [float(rows[k].quantity == q) for q in
                                                        sorted({rows[j].quantity for j in idx})[1:]] for k in idx])
+    leading = []
+    if screen == "adaptive" and mechanisms:
+        # the first stage's selection on the linear surrogates picks the leading candidates; only they are
+        # run at the rest of their grid (the final selection, its bootstrap and the gain use the result)
+        first_sel = stats.select(y, b, sig, surrogates, feats, np.random.default_rng(seed), bootstrap)
+        lead = sorted((c for c in first_sel.candidates if c.p_single < LEAD_P), key=lambda c: -c.score)
+        leading = [c.name for c in lead[:LEAD_MAX]]
+        where2 = []
+        jobs2 = []
+        for m in leading:
+            rest = [v for v in theta_nodes(m) if float(v) not in set(nodes_of[m].tolist())]
+            jobs2 += _screen_jobs(rows, m, rest, solver, params, resolution, store, where2)
+            nodes_of[m] = theta_nodes(m)
+        if progress:
+            print(f"diagnose: leading candidates {leading or 'none'}: {len(jobs2)} more screening runs", flush=True)
+        values2 = run_jobs(jobs2, scheduler, workers, progress, scratch_root)
+        runs = {"model_runs": runs["model_runs"] + len(values2), "reused": runs["reused"] + sum(v[2] for v in values2)}
+        for w, (val, comp, _) in zip(where2, values2):
+            screened[(w[1], w[2], w[3])] = (val, comp)
+        for m in leading:
+            surrogates[m] = surrogate(m)
     sel = stats.select(y, b, sig, surrogates, feats, rng, bootstrap)
     rb, re_, folds, pred_cv = stats.held_out_gain(y, b, sig, surrogates, feats, rng, bootstrap)
     gain = {"rmse_baseline": rb, "rmse_extended": re_, "folds": folds, "pred_extended_cv": pred_cv.tolist(),
@@ -377,6 +418,6 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                 "grit_orientations": grit_orientations, "screen": screen, "bootstrap": bootstrap,
                 "alpha": stats.ALPHA, "seed": seed,
                 "store": str(store), "features": list(FEATURES),
-                "screen_grid": {m: _nodes(m, screen).tolist() for m in mechanisms}}
+                "screen_grid": {m: nodes_of[m].tolist() for m in mechanisms}, "leading": leading}
     runs["computed"] = runs["model_runs"] - runs["reused"]
     return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings, runs)
