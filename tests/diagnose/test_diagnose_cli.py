@@ -79,3 +79,29 @@ def test_diagnose_only_calibration_rows_exits_2(tmp_path, capsys):
 def test_diagnose_missing_file_exits_2(tmp_path, capsys):
     assert main(["diagnose", str(tmp_path / "nope.csv"), "--out", str(tmp_path / "o")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_diagnose_on_a_dask_scheduler(tmp_path):
+    """`--scheduler ADDRESS`: the model runs go to the cluster at that address (a LocalCluster this test
+    starts, one single-thread worker in this process), land in the result store, and a call without the
+    scheduler then finds every run there."""
+    from compare.sweep import local_cluster
+
+    csv = _csv(tmp_path, [(GRITS[0], "critical_force_n", 60.0, 3.0, 10), (GRITS[1], "critical_force_n", 58.0, 3.0, 10)])
+    store, out = tmp_path / "store", tmp_path / "out"
+    argv = ["diagnose", str(csv), "--solver", "fem", "--mechanisms", "porous_halo", "--screen", "far",
+            "--layout-seeds", "1", "--no-grit-orientations", "--refine-cases", "0", "--bootstrap", "99",
+            "--store", str(store), "--out", str(out), "--quiet"]
+    with local_cluster(1, tmp_path, processes=False) as cluster:
+        assert main(argv + ["--scheduler", cluster.scheduler_address]) == 0
+        (worker,) = cluster.workers.values()
+        executed = worker.state.executed_count
+    j = json.loads((out / "diagnosis.json").read_text())
+    assert j["runs"]["computed"] == j["runs"]["model_runs"] >= 4   # 2 baselines, 2 screening runs (+ a rerun)
+    assert executed == j["runs"]["model_runs"]                      # every run went to the cluster's worker
+    assert main(argv) == 0                                          # in this process, the same store
+    j2 = json.loads((out / "diagnosis.json").read_text())
+    assert j2["runs"]["computed"] == 0 and j2["runs"]["reused"] == j["runs"]["model_runs"]
+    assert [r["baseline"] for r in j2["rows"]] == [r["baseline"] for r in j["rows"]]
+    assert j2["verdict"] == j["verdict"]
