@@ -8,8 +8,10 @@ the verdict): TRS rows of twelve layouts (random at 25 / 50 / 75 % concentration
 two mixes of sizes, a row near the tensile face) with std 40 MPa and n = 10. The targets
 (issue 19): under 15 minutes on 2 cores with the FEM, under 60 with the DEM. A first call fills
 the store; ``--store`` an existing one times the reuse (the second number the JSON records).
-Writes the wall time of each phase (runs, statistics), the number of model runs, the load average
-and the machine.
+Writes the wall time and this process's CPU time (with ``--workers``/``--scheduler`` the runs' CPU is the
+workers'), the number of model runs (computed, reused), the sum of the stored runs' own wall times, the load
+average and the machine. On a shared machine the CPU time is the number to compare with a target on
+idle cores; the wall time says what the load made of it.
 """
 
 from __future__ import annotations
@@ -63,10 +65,10 @@ def main(argv=None):
     mechs = args.mechanisms.split(",") if args.mechanisms else None
     store_empty = not any(e.finished for e in Store(store).entries())
     load0 = os.getloadavg()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     d = diagnose(load_measured(csv), solver=args.solver, resolution="coarse", store=store, mechanisms=mechs,
                  layout_seeds=2, refine_cases=1, workers=args.workers, scheduler=args.scheduler, screen=args.screen)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     j = write(d, tmp / "out")
     n_runs = sum(1 for e in Store(store).entries() if e.finished)
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
@@ -76,7 +78,8 @@ def main(argv=None):
            "commit": commit, "worktree_dirty": dirty, "store_was_empty": store_empty,
            "threads": {v: os.environ.get(v) for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")},
            "solver": args.solver, "cases": args.cases, "screen": args.screen, "workers": args.workers,
-           "mechanisms": d.settings["mechanisms"], "wall_s": wall, "model_runs_in_store": n_runs,
+           "mechanisms": d.settings["mechanisms"], "wall_s": wall, "cpu_s": cpu, "model_runs_in_store": n_runs,
+           "run_wall_s_in_store": sum(e.wall_s or 0.0 for e in Store(store).entries() if e.finished),
            "runs": d.runs,
            "store": str(store), "verdict": j["verdict"], "target_s": 900 if args.solver == "fem" else 3600,
            "met": wall <= (900 if args.solver == "fem" else 3600),

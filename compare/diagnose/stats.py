@@ -170,6 +170,27 @@ def _scores(y, b, sigma, surrogates, features):
     return out, ca
 
 
+def separability(truth: dict, b, sigma, surrogates: dict) -> dict:
+    """How well rows with these sigma tell each planted effect from the baseline and from every other mechanism,
+    noise-free (the expected misfits; noise adds about one per row to each):
+
+        detect[A]  = sum_i ((t_Ai - b_i) / sigma_i)^2                        (the null's misfit of truth t_A)
+        mimic[A][B] = min_theta sum_i ((t_Ai - b_i (1 + d_Bi(theta))) / sigma_i)^2
+
+    ``truth``: mechanism -> the values the full model gives with it (one per row). A mimic below
+    AMBIGUOUS_DCHI2 (B weighted by its surrogate error too, as in the fit) means B fits A's data about as well
+    as A itself can: the rows cannot tell them apart (the
+    verdict's "ambiguous"); a detect of the order of the rows' count means the effect is at the scatter."""
+    b, sigma = np.asarray(b, float), np.asarray(sigma, float)
+    out = {"detect": {}, "mimic": {}}
+    for a, t in truth.items():
+        t = np.asarray(t, float)
+        out["detect"][a] = float(np.sum(((t - b) / sigma) ** 2))
+        out["mimic"][a] = {m: float(misfit_table(t, b, mechanism_sigma(b, sigma, s), s.on_grid).sum(axis=-1).min())
+                           for m, s in surrogates.items()}
+    return out
+
+
 def select(y, b, sigma, surrogates: dict, features, rng, bootstrap=BOOTSTRAP, alpha=ALPHA) -> Selection:
     """The whole selection on rows (y, b, sigma): discrepancy test, scores, bootstrap, verdict."""
     y, b, sigma = (np.asarray(a, float) for a in (y, b, sigma))
