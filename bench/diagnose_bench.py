@@ -1,7 +1,7 @@
 """Benchmark of `dtrs diagnose`: a 12-case data set, the whole catalogue, coarse, wall time.
 
     PYTHONPATH=$PWD python bench/diagnose_bench.py --solver fem [--workers 2] [--store DIR]
-        [--cases 12] [--screen all|far] [--out bench/diagnose_bench.json]
+        [--cases 12] [--screen adaptive|all|far] [--out bench/diagnose_bench.json]
 
 The measured data are synthetic and only there to be diagnosed (the benchmark times the work, not
 the verdict): TRS rows of twelve layouts (random at 25 / 50 / 75 % concentration, 380 um grains,
@@ -50,7 +50,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solver", choices=("fem", "dem"), default="fem")
     ap.add_argument("--cases", type=int, default=12)
-    ap.add_argument("--screen", choices=("all", "far", "adaptive"), default="all")
+    ap.add_argument("--screen", choices=("all", "far", "adaptive"), default="adaptive")
     ap.add_argument("--workers", type=int)
     ap.add_argument("--scheduler")
     ap.add_argument("--store")

@@ -38,9 +38,9 @@ def add_parser(sub) -> None:
                    help="relative numerical uncertainty measured elsewhere (replaces --refine-cases)")
     p.add_argument("--assumed-cv", type=float, metavar="CV",
                    help="specimen coefficient of variation for rows that report no std (sem = CV value / sqrt n)")
-    p.add_argument("--screen", choices=("all", "far", "adaptive"), default="all",
-                   help="screening runs per mechanism and case: every grid value (default), the far end only, or "
-                        "the far end first and the rest of the grid for the leading candidates only")
+    p.add_argument("--screen", choices=("all", "far", "adaptive"), default="adaptive",
+                   help="screening runs per mechanism and case: every grid value, the far end only, or "
+                        "the far end first and the rest of the grid for the leading candidates only (default)")
     p.add_argument("--bootstrap", type=int, default=400, metavar="B", help="null replicates (default 400)")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     p.add_argument("--workers", type=int, metavar="N", help="local dask workers for the model runs (default: none, "

@@ -169,6 +169,22 @@ def _nodes(m: str, screen: str) -> np.ndarray:
 SCREENS = ("all", "far", "adaptive")
 
 
+def _separability(b, sigma, surrogates) -> dict:
+    """Which mechanisms these rows can tell apart: each mechanism's effect at the far end of its screening grid
+    (its screened runs) against the null and against every other mechanism fitted to it
+    (:func:`compare.diagnose.stats.separability`); pairs whose mimic is below the verdict's ambiguity bar."""
+    truth = {}
+    for m, s in surrogates.items():
+        far = int(np.argmin(np.abs(s.nodes - float(SCREEN_GRID[m][-1]))))
+        truth[m] = b * (1.0 + s.rel[far])
+    r = stats.separability(truth, b, sigma, surrogates)
+    r["at"] = {m: float(SCREEN_GRID[m][-1]) for m in surrogates}
+    r["cannot_tell_apart"] = [[a, m] for a in truth for m in truth
+                              if m != a and r["mimic"][a][m] < stats.AMBIGUOUS_DCHI2]
+    r["bar"] = stats.AMBIGUOUS_DCHI2
+    return r
+
+
 def _screen_jobs(rows, m, values, solver, params, resolution, store, where):
     """Screening jobs of mechanism m at the given values on every test row (a run that cannot change a case
     is skipped: its effect is zero)."""
@@ -215,6 +231,7 @@ class Diagnosis:
     notes: list[str]
     settings: dict
     runs: dict = field(default_factory=dict)  # model_runs, reused (found in the store), computed
+    separability: dict = field(default_factory=dict)
 
 
 def prepare_rows(measured: list[Measurement], solver: str, assumed_cv: float | None) -> tuple[list[Row], list[dict]]:
@@ -236,7 +253,7 @@ def prepare_rows(measured: list[Measurement], solver: str, assumed_cv: float | N
 def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str = "coarse", store: str | Path = ".",
              mechanisms: list[str] | None = None, layout_seeds: int = 2, refine_cases: int = 1,
              assumed_cv: float | None = None, scheduler: str | None = None, workers: int | None = None,
-             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "all",
+             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "adaptive",
              numerical_rel: float | None = None, grit_orientations: bool = True,
              scratch_root: str | Path | None = None) -> Diagnosis:
     """The whole diagnosis of measured rows (see the module docstring); ``screen``: "all" runs every value of
@@ -390,6 +407,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         for m in leading:
             surrogates[m] = surrogate(m)
     sel = stats.select(y, b, sig, surrogates, feats, rng, bootstrap)
+    separability = _separability(b, sig, surrogates)
     rb, re_, folds, pred_cv = stats.held_out_gain(y, b, sig, surrogates, feats, rng, bootstrap)
     gain = {"rmse_baseline": rb, "rmse_extended": re_, "folds": folds, "pred_extended_cv": pred_cv.tolist(),
             "method": "leave-one-out over the test rows; the whole selection redone in each fold"}
@@ -420,4 +438,5 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                 "store": str(store), "features": list(FEATURES),
                 "screen_grid": {m: nodes_of[m].tolist() for m in mechanisms}, "leading": leading}
     runs["computed"] = runs["model_runs"] - runs["reused"]
-    return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings, runs)
+    return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings, runs,
+                     separability)

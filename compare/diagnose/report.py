@@ -38,7 +38,7 @@ def to_dict(d) -> dict:
                   "s_layout": r.s_layout,
                   "baseline_layouts": r.layouts, "source": r.source} for r in d.rows],
         "test_rows": len(test), "not_modelled": d.not_modelled, "notes": d.notes, "settings": d.settings,
-        "runs": d.runs,
+        "runs": d.runs, "separability": d.separability,
     }
 
 
@@ -118,6 +118,18 @@ def to_markdown(d) -> str:
         lines += [f"Full rerun of {rr['mechanism']} at theta = {rr['theta']:.4g}: in-sample RMSE "
                   f"{rr['rmse_in_sample_rerun']:.4g}; surrogate against rerun, largest relative difference "
                   f"{100 * rr['surrogate_error_max_rel']:.2g} %.", ""]
+    sp = j.get("separability") or {}
+    if sp.get("detect"):
+        names = list(sp["detect"])
+        lines += ["## What these rows can tell apart", "",
+                  "Each mechanism at the far end of its screening grid (rows) against the null (detect: its chi2 "
+                  "without the mechanism) and against each mechanism fitted to it (columns: the smallest chi2 that "
+                  f"one reaches); below {sp['bar']:g} the two are not told apart on these rows, noise-free.", "",
+                  "| planted at | detect | " + " | ".join(names) + " |", "|---" * (len(names) + 2) + "|"]
+        for a in names:
+            lines.append(f"| {a} = {sp['at'][a]:.4g} | {sp['detect'][a]:.3g} | "
+                         + " | ".join(f"{sp['mimic'][a][m]:.3g}" for m in names) + " |")
+        lines.append("")
     if j["not_modelled"]:
         lines += ["## Rows not modelled", ""]
         lines += [f"- {r['case']} {r['quantity']}: {r['why']}" for r in j["not_modelled"]]

@@ -16,9 +16,9 @@ DATA = Path(__file__).parent / "data" / "fem_runs.json"
 
 
 class Stored:
-    def __init__(self, data):
+    def __init__(self, data, cases=None):
         self.data = data
-        self.cases = list(data["cases"])
+        self.cases = list(data["cases"]) if cases is None else list(cases)
         self.layouts = {k: Layout.from_dict(v) for k, v in data["cases"].items()}
         runs = [r for r in data["runs"] if "error" not in r]
         self.errors = [r for r in data["runs"] if "error" in r]
@@ -26,6 +26,10 @@ class Stored:
         self.b = np.array([base[c] for c in self.cases])
         self.features = np.array([layout_features(self.layouts[c]) for c in self.cases])
         self._runs = runs
+
+    def subset(self, cases) -> "Stored":
+        """The same runs on some of the cases only."""
+        return Stored(self.data, cases)
 
     def value(self, case, mech, theta, role):
         for r in self._runs:

@@ -20,12 +20,15 @@ def _csv(tmp_path, rows):
 def test_diagnose_end_to_end_fem(tmp_path, capsys):
     csv = _csv(tmp_path, [(GRITS[0], "critical_force_n", 60.0, 3.0, 10), (GRITS[1], "critical_force_n", 58.0, 3.0, 10)])
     out, store = tmp_path / "out", tmp_path / "store"
-    argv = ["diagnose", str(csv), "--solver", "fem", "--mechanisms", "shear_weak_interface", "--screen", "far",
+    argv = ["diagnose", str(csv), "--solver", "fem", "--mechanisms", "shear_weak_interface",
             "--layout-seeds", "1", "--no-grit-orientations", "--refine-cases", "0", "--bootstrap", "99",
             "--store", str(store), "--out", str(out), "--quiet"]
     assert main(argv) == 0
     j = json.loads((out / "diagnosis.json").read_text())
     assert j["runs"]["computed"] > 0
+    # adaptive screening (the default): the far end first, the rest of the grid only for a leading candidate
+    grid = j["settings"]["screen_grid"]["shear_weak_interface"]
+    assert len(grid) == (3 if j["settings"]["leading"] == ["shear_weak_interface"] else 2)
     for key in ("discrepancy", "cause", "verdict", "candidates", "rmse_baseline", "rmse_extended"):
         assert key in j
     assert isinstance(j["discrepancy"], bool) and isinstance(j["verdict"], str) and j["verdict"]

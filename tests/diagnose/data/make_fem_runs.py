@@ -35,6 +35,9 @@ CASES = {
     "r50-550": lambda: G.random(conc_pct=50, size_um=550, seed=9102, specimen=SPECIMEN, name="r50-550"),
     "mix-550-270": lambda: G.mixed({550.0: 3, 270.0: 12}, seed=9104, specimen=SPECIMEN, name="mix-550-270"),
     "row-face": lambda: G.rows(n_rows=1, count=5, size_um=550, edge_mm=0.4, specimen=SPECIMEN, name="row-face"),
+    # grains larger than the size law's reference (550 um): the size signature (docs/diagnosis.md, "power")
+    "r60-800": lambda: G.random(conc_pct=60, size_um=800, seed=9105, specimen=SPECIMEN, name="r60-800"),
+    "r35-700": lambda: G.random(conc_pct=35, size_um=700, seed=9106, specimen=SPECIMEN, name="r35-700"),
 }
 #: values the tests plant (never on the screening grid)
 HIDDEN = {"thermal_residual": 0.0095, "porous_halo": 0.45, "size_dependent_interface": 1.1,
@@ -83,18 +86,29 @@ def main(argv=None):
                     help="write the JSON from the runs already in --store; run nothing")
     ap.add_argument("--out", default=str(OUT), help=f"the JSON written (default {OUT.name} beside this script)")
     ap.add_argument("--runs-note", default="", help="provenance of stored runs made by other code, recorded as is")
+    ap.add_argument("--only", metavar="CASE,...", help="run these cases only; the other cases' rows are kept from the "
+                                                      "existing --out (their provenance under 'earlier')")
     args = ap.parse_args(argv)
+    only = list(CASES) if not args.only else args.only.split(",")
+    for c in only:
+        if c not in CASES:
+            raise SystemExit(f"--only: case {c!r} not in {list(CASES)}")
+    earlier, kept = None, []
+    if args.only and Path(args.out).is_file():
+        old = json.loads(Path(args.out).read_text())
+        earlier = [old["provenance"]] + old["provenance"].get("earlier", [])
+        kept = [r for r in old["runs"] if r["case"] not in only]
     # in the order they are needed, so that an interrupted make leaves the most useful set
-    jobs = [(c, None, None, "baseline", args.store) for c in CASES]
-    jobs += [(c, None, None, "outside", args.store) for c in CASES]
+    jobs = [(c, None, None, "baseline", args.store) for c in only]
+    jobs += [(c, None, None, "outside", args.store) for c in only]
     # numerical jitter: a physically negligible change (clamping 0.13 MPa on a 631 MPa interface) whose TRS
     # change shows the run-to-run noise of the load-step control
-    jobs += [(c, "thermal_residual", JITTER_MISFIT, "jitter", args.store) for c in CASES]
+    jobs += [(c, "thermal_residual", JITTER_MISFIT, "jitter", args.store) for c in only]
     for m, grid in SCREEN_GRID.items():
-        jobs += [(c, m, float(grid[-1]), "grid", args.store) for c in CASES]
-        jobs += [(c, m, HIDDEN[m], "hidden", args.store) for c in CASES]
+        jobs += [(c, m, float(grid[-1]), "grid", args.store) for c in only]
+        jobs += [(c, m, HIDDEN[m], "hidden", args.store) for c in only]
     for m, grid in SCREEN_GRID.items():
-        jobs += [(c, m, float(v), "grid", args.store) for c in CASES for v in grid[:-1]]
+        jobs += [(c, m, float(v), "grid", args.store) for c in only for v in grid[:-1]]
     # a mechanism that leaves a case unchanged (e.g. the size effect on one grain size) is the baseline run
     from cases.mechanisms import extend
     from compare.diagnose.runs import base_constants
@@ -112,7 +126,7 @@ def main(argv=None):
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
     dirty = bool(subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain"], capture_output=True,
                                 text=True).stdout.strip())
-    rows = []
+    rows = list(kept)
     for kind, j in keep:
         if kind == "same":
             rows.append(dict(case=j[0], mechanism=j[1], theta=j[2], role=j[3], same_as_baseline=True))
@@ -123,7 +137,8 @@ def main(argv=None):
                                "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                                "solver": "fem", "resolution": "coarse", "test": "bend",
                                "outside_effect": f"matrix.ft_mpa x {OUTSIDE_FT_FACTOR}",
-                               "stored_only": args.stored_only, "runs_note": args.runs_note},
+                               "stored_only": args.stored_only, "runs_note": args.runs_note,
+                               "cases_run": only, **({"earlier": earlier} if earlier else {})},
                 "cases": {k: f().to_dict() for k, f in CASES.items()}, "hidden": HIDDEN, "jitter_misfit": JITTER_MISFIT,
                 "runs": rows}
         atomic_write_text(Path(args.out), json.dumps(data, indent=1))
