@@ -83,8 +83,25 @@ def mesh() -> list[str]:
         ["case", "level", "mesher", "wall (s)", "triangles", "min angle (deg)"], rows)
 
 
+def diagnose() -> list[str]:
+    if not (ROOT / "bench" / "diagnose_bench.json").is_file():
+        return []
+    d = load("diagnose_bench.json")
+    rows = []
+    for r in d["runs"]:
+        runs = r.get("runs") or {}
+        rows.append([r.get("date_utc", "-")[:16], r["solver"], r["cases"], r["screen"],
+                     "empty" if r.get("store_was_empty") else "filled", runs.get("computed", "-"),
+                     runs.get("reused", "-"), f"{r['wall_s']:.0f}", f"{r['cpu_s']:.0f}" if "cpu_s" in r else "-",
+                     f"{r['load_average_start'][0]:.1f} / {r['load_average_end'][0]:.1f}", r["target_s"]])
+    return ["**`dtrs diagnose`** (`bench/diagnose_bench.py`, `bench/diagnose_bench.json`; whole catalogue, coarse, "
+            "runs in one process; the target is for 12 cases on 2 cores):", ""] + table(
+        ["date (UTC)", "solver", "cases", "screen", "store", "runs computed", "runs reused", "wall (s)",
+         "CPU (s)", "load average start / end", "target (s)"], rows)
+
+
 def tables() -> str:
-    parts = [dem_bend(), dem_step(), dem_ab(), fem_bend(), mesh()]
+    parts = [p for p in (dem_bend(), dem_step(), dem_ab(), fem_bend(), mesh(), diagnose()) if p]
     return "\n\n".join("\n".join(p) for p in parts)
 
 

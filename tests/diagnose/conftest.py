@@ -71,8 +71,22 @@ class Stored:
         return out
 
 
-@pytest.fixture(scope="session")
-def stored():
+#: the planted tests' cases; the JSON's further cases (r60-800, r35-700: grains above the size law's 550 um
+#: reference) are the case-set experiment of docs/diagnosis.md ("What the cases can tell apart"), fixture stored_all
+PLANTED_CASES = ("r25-550", "r50-550", "mix-550-270", "row-face")
+
+
+def _load():
     if not DATA.is_file():
         pytest.fail(f"{DATA} missing: run tests/diagnose/data/make_fem_runs.py")
     return Stored(json.loads(DATA.read_text()))
+
+
+@pytest.fixture(scope="session")
+def stored_all():
+    return _load()
+
+
+@pytest.fixture(scope="session")
+def stored(stored_all):
+    return stored_all.subset(PLANTED_CASES)

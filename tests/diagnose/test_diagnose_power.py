@@ -9,6 +9,7 @@ import numpy as np
 from compare.diagnose import stats
 
 FOUR = ["r25-550", "r50-550", "mix-550-270", "row-face"]
+SIX = FOUR + ["r60-800", "r35-700"]
 REL_NOISE = 0.01  # as in test_diagnose_planted.py
 
 
@@ -18,8 +19,8 @@ def _table(st):
     return stats.separability(truth, st.b, sigma, st.surrogates())
 
 
-def test_separability_basics(stored):
-    st = stored.subset(FOUR)
+def test_separability_basics(stored_all):
+    st = stored_all.subset(FOUR)
     r = _table(st)
     bar = stats.AMBIGUOUS_DCHI2
     for a, row in r["mimic"].items():
@@ -30,14 +31,14 @@ def test_separability_basics(stored):
     assert r["mimic"]["stiff_matrix"]["stiff_matrix"] < bar
 
 
-def test_four_cases_cannot_tell_the_interface_weakenings_apart(stored):
+def test_four_cases_cannot_tell_the_interface_weakenings_apart(stored_all):
     """porous_halo, shear_weak_interface and tensile_face_grains all weaken the interface of the grains on the
     tensile side; on the four cases each of the first two is fitted by the other two within the ambiguity bar
     (the planted tests' 'ambiguous'); size_dependent_interface has no effect there and clustered_grains one at
     the scatter (its detect below the chi2 95 % point of four rows)."""
     from scipy.stats import chi2
 
-    r = _table(stored.subset(FOUR))
+    r = _table(stored_all.subset(FOUR))
     bar = stats.AMBIGUOUS_DCHI2
     for a, others in (("porous_halo", ("shear_weak_interface", "tensile_face_grains")),
                       ("shear_weak_interface", ("porous_halo", "tensile_face_grains"))):
@@ -45,3 +46,23 @@ def test_four_cases_cannot_tell_the_interface_weakenings_apart(stored):
         assert all(r["mimic"][a][b] < bar for b in others)    # ... that the others reproduce
     assert r["detect"]["size_dependent_interface"] < 1e-6
     assert r["detect"]["clustered_grains"] < chi2.ppf(0.95, len(FOUR))
+
+
+def test_grains_above_550_um_separate_the_size_law(stored_all):
+    """Two cases with 800 and 700 um grains (the size law's reference is 550 um) give size_dependent_interface a
+    signature no other mechanism reproduces, and tell tensile_face_grains from porous_halo and
+    shear_weak_interface; porous_halo and shear_weak_interface stay within the ambiguity bar of each other and
+    clustered_grains at the scatter."""
+    from scipy.stats import chi2
+
+    r = _table(stored_all.subset(SIX))
+    bar = stats.AMBIGUOUS_DCHI2
+    size = r["mimic"]["size_dependent_interface"]
+    assert r["detect"]["size_dependent_interface"] > 50 * bar
+    assert size["size_dependent_interface"] < bar and all(v > bar for m, v in size.items()
+                                                           if m != "size_dependent_interface")
+    face = r["mimic"]["tensile_face_grains"]
+    assert face["porous_halo"] > 2 * bar and face["shear_weak_interface"] > 2 * bar
+    assert r["mimic"]["porous_halo"]["shear_weak_interface"] < bar
+    assert r["mimic"]["shear_weak_interface"]["porous_halo"] < bar
+    assert r["detect"]["clustered_grains"] < chi2.ppf(0.95, len(SIX))
