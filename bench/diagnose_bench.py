@@ -63,6 +63,10 @@ def main(argv=None):
         f'"{c}",trs_mpa,900,40,10,synthetic (benchmark)\n' for c in CASES[:args.cases]))
     store = Path(args.store) if args.store else tmp / "runs"
     mechs = args.mechanisms.split(",") if args.mechanisms else None
+    # the code that runs is the checkout at the start (a commit made while the benchmark runs is not in it)
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip())
     store_empty = not any(e.finished for e in Store(store).entries())
     load0 = os.getloadavg()
     t0, c0 = time.perf_counter(), time.process_time()
@@ -71,9 +75,6 @@ def main(argv=None):
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     j = write(d, tmp / "out")
     n_runs = sum(1 for e in Store(store).entries() if e.finished)
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
     row = {"date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
            "commit": commit, "worktree_dirty": dirty, "store_was_empty": store_empty,
            "threads": {v: os.environ.get(v) for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")},
