@@ -50,6 +50,10 @@ def test_diagnose_end_to_end_fem(tmp_path, capsys):
 
     entries = Store(store).entries()
     assert entries and all(e.finished and e.current and e.folder.startswith("fem/") for e in entries)
+    from compare.store import run_key
+
+    for r in j["rows"]:   # found under the key another command asks for (the shipped parameters, params=None)
+        assert Store(store).get(run_key(get_layout(r["case"]), "fem", "grit_shear", "coarse", 0, None)) is not None
     assert main(argv) == 0
     j2 = json.loads((out / "diagnosis.json").read_text())
     assert j2["runs"]["computed"] == 0 and j2["runs"]["reused"] == j2["runs"]["model_runs"] == j["runs"]["model_runs"]
