@@ -23,8 +23,9 @@ def add_parser(sub) -> None:
     p.add_argument("--solver", choices=("dem", "fem"), default="fem")
     p.add_argument("--resolution", choices=list(RESOLUTIONS), default="coarse")
     p.add_argument("--out", required=True, metavar="DIR", help="where the diagnosis files go")
-    p.add_argument("--store", metavar="DIR", help="the result store (compare/store.py, shared with `dtrs compare`; default: $DTRS_STORE, else "
-                        "DIR/store); runs found there are reused")
+    p.add_argument("--store", metavar="DIR",
+                   help="the result store (compare/store.py, shared with `dtrs compare`; default: $DTRS_STORE, "
+                        "else DIR/store); runs found there are reused")
     p.add_argument("--mechanisms", metavar="NAME,...",
                    help=f"a subset of the catalogue (default all: {','.join(MECHANISMS)}); 'none': only the "
                         "discrepancy test")
