@@ -160,6 +160,13 @@ LEAD_P = 0.2
 LEAD_MAX = 2
 
 
+def leading_candidates(selection) -> list[str]:
+    """The adaptive screening's leading candidates of a first selection: single p below LEAD_P, best score first,
+    at most LEAD_MAX."""
+    lead = sorted((c for c in selection.candidates if c.p_single < LEAD_P), key=lambda c: -c.score)
+    return [c.name for c in lead[:LEAD_MAX]]
+
+
 def _nodes(m: str, screen: str) -> np.ndarray:
     if screen == "all":
         return theta_nodes(m)
@@ -390,8 +397,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         # the first stage's selection on the linear surrogates picks the leading candidates; only they are
         # run at the rest of their grid (the final selection, its bootstrap and the gain use the result)
         first_sel = stats.select(y, b, sig, surrogates, feats, np.random.default_rng(seed), bootstrap)
-        lead = sorted((c for c in first_sel.candidates if c.p_single < LEAD_P), key=lambda c: -c.score)
-        leading = [c.name for c in lead[:LEAD_MAX]]
+        leading = leading_candidates(first_sel)
         where2 = []
         jobs2 = []
         for m in leading:

@@ -107,3 +107,35 @@ def test_false_positive_rate_over_noise_seeds(stored):
         named += sel.cause is not None
     # one-sided binomial bound: with a true rate ALPHA, more than this many in 100 happens with p < 0.001
     assert named <= binom.ppf(0.999, draws, stats.ALPHA), named
+
+
+def test_adaptive_screening_keeps_the_verdicts(stored):
+    """--screen adaptive (the default): a first selection on the far-end (two-node) surrogates picks the leading
+    candidates, and only they get the rest of the grid. On every planted data set the planted mechanism, where
+    it has an effect, is among them, and the verdict is the full grid's: the same kind, the same named cause,
+    and where ambiguous the planted mechanism among those not told apart (planted shear_weak_interface: "shear or
+    face" adaptive, "halo or shear or face" with the full grid)."""
+    from cases.mechanisms import MECHANISMS as CATALOGUE
+    from compare.diagnose.pipeline import leading_candidates
+    from compare.diagnose.screen import SCREEN_GRID, Surrogate
+
+    full = stored.surrogates()
+    far = {}
+    for m, s in full.items():
+        keep = [i for i, t in enumerate(s.nodes) if t in (CATALOGUE[m].fitted.null, float(SCREEN_GRID[m][-1]))]
+        far[m] = Surrogate(m, s.nodes[keep], s.rel[keep])
+    for mech in MECHANISMS + [None]:
+        truth = stored.b if mech is None else stored.hidden(mech)
+        seed = SEED + 1 if mech is None else SEED + 10 * sorted(stored.data["hidden"]).index(mech)
+        y, sigma, rng = _data(stored, truth, seed)
+        lead = leading_candidates(stats.select(y, stored.b, sigma, far, stored.features, rng, BOOT))
+        if mech is not None and np.max(np.abs(truth / stored.b - 1)) > 0.05:
+            assert mech in lead, (mech, lead)
+        adaptive = {m: full[m] if m in lead else far[m] for m in full}
+        a = stats.select(y, stored.b, sigma, adaptive, stored.features, np.random.default_rng(seed), BOOT)
+        f = stats.select(y, stored.b, sigma, full, stored.features, np.random.default_rng(seed), BOOT)
+        assert a.kind == f.kind, (mech, lead, a.verdict, f.verdict)
+        if f.kind == "named":
+            assert a.cause == f.cause, (mech, lead, a.verdict, f.verdict)
+        if f.kind == "ambiguous":   # the same planted mechanism among the ones not told apart
+            assert mech in set(a.ambiguous_with) | {a.cause} and mech in set(f.ambiguous_with) | {f.cause}
