@@ -29,7 +29,7 @@ from cases.measured import Measurement
 from cases.spec import format_spec, parse_spec
 
 from . import stats
-from .runs import base_constants, extended_params, model_run, solver_params
+from .runs import base_constants, model_run, run_inputs, solver_params
 from .screen import SCREEN_GRID, Surrogate, theta_nodes
 
 
@@ -106,17 +106,12 @@ def _value(rec, fld: str) -> float:
 
 # ------------------------------------------------------------------ running
 def _job(job):
-    """One model run (module level so that dask can ship it): returns the record's value."""
+    """One model run (module level so that dask can ship it): (the record's value, the extension's fixture
+    compliance lever or None, whether the store already held the run)."""
     case, mech, theta, solver, test, resolution, store, fld = job
-    layout = get_layout(case)
-    params = solver_params(solver, resolution)
-    if mech is None:
-        rec, _ = model_run(layout, solver, test, resolution, params, store)
-        return _value(rec, fld), None
-    ext = extend(layout, mech, theta, base_constants(solver, params, resolution))
-    rec, _ = model_run(ext.layout, solver, test, resolution, extended_params(solver, params, ext, resolution),
-                       store)
-    return _value(rec, fld), ext.levers.fixture_compliance_factor
+    lay, params, ext = run_inputs(get_layout(case), mech, theta, solver, resolution)
+    rec, reused = model_run(lay, solver, test, resolution, params, store)
+    return _value(rec, fld), (None if ext is None else ext.levers.fixture_compliance_factor), reused
 
 
 def run_jobs(jobs: list, scheduler: str | None = None, workers: int | None = None, progress: bool = True,
@@ -159,10 +154,59 @@ def _no_op(layout, mech, theta, solver, params, resolution) -> bool:
             and lv.fixture_compliance_factor == 0.0)
 
 
+#: adaptive screening: mechanisms whose first-stage (far-end, linear surrogate) single p-value is below LEAD_P
+#: are the leading candidates, at most LEAD_MAX of them by score; only they get the rest of the grid
+LEAD_P = 0.2
+LEAD_MAX = 2
+
+
+def leading_candidates(selection) -> list[str]:
+    """The adaptive screening's leading candidates of a first selection: single p below LEAD_P, best score first,
+    at most LEAD_MAX."""
+    lead = sorted((c for c in selection.candidates if c.p_single < LEAD_P), key=lambda c: -c.score)
+    return [c.name for c in lead[:LEAD_MAX]]
+
+
 def _nodes(m: str, screen: str) -> np.ndarray:
     if screen == "all":
         return theta_nodes(m)
     return np.array(sorted((MECHANISMS[m].fitted.null, float(SCREEN_GRID[m][-1]))), float)
+
+
+SCREENS = ("all", "far", "adaptive")
+
+
+def _separability(b, sigma, surrogates) -> dict:
+    """Which mechanisms these rows can tell apart: each mechanism's effect at the far end of its screening grid
+    (its screened runs) against the null and against every other mechanism fitted to it
+    (:func:`compare.diagnose.stats.separability`); pairs whose mimic is below the verdict's ambiguity bar."""
+    truth = {}
+    for m, s in surrogates.items():
+        far = int(np.argmin(np.abs(s.nodes - float(SCREEN_GRID[m][-1]))))
+        truth[m] = b * (1.0 + s.rel[far])
+    r = stats.separability(truth, b, sigma, surrogates)
+    r["at"] = {m: float(SCREEN_GRID[m][-1]) for m in surrogates}
+    r["cannot_tell_apart"] = [[a, m] for a in truth for m in truth
+                              if m != a and r["mimic"][a][m] < stats.AMBIGUOUS_DCHI2]
+    r["bar"] = stats.AMBIGUOUS_DCHI2
+    return r
+
+
+def _screen_jobs(rows, m, values, solver, params, resolution, store, where):
+    """Screening jobs of mechanism m at the given values on every test row (a run that cannot change a case
+    is skipped: its effect is zero)."""
+    jobs = []
+    for v in values:
+        if v == MECHANISMS[m].fitted.null:
+            continue
+        for k, r in enumerate(rows):
+            if r.role != "test":
+                continue
+            if _no_op(get_layout(r.case), m, float(v), solver, params, resolution):
+                continue
+            jobs.append((r.case, m, float(v), solver, r.test, resolution, str(store), r.field))
+            where.append(("scr", m, float(v), k))
+    return jobs
 
 
 # ------------------------------------------------------------------ features
@@ -193,6 +237,8 @@ class Diagnosis:
     rerun: dict
     notes: list[str]
     settings: dict
+    runs: dict = field(default_factory=dict)  # model_runs, reused (found in the store), computed
+    separability: dict = field(default_factory=dict)
 
 
 def prepare_rows(measured: list[Measurement], solver: str, assumed_cv: float | None) -> tuple[list[Row], list[dict]]:
@@ -214,14 +260,16 @@ def prepare_rows(measured: list[Measurement], solver: str, assumed_cv: float | N
 def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str = "coarse", store: str | Path = ".",
              mechanisms: list[str] | None = None, layout_seeds: int = 2, refine_cases: int = 1,
              assumed_cv: float | None = None, scheduler: str | None = None, workers: int | None = None,
-             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "all",
+             bootstrap: int = stats.BOOTSTRAP, seed: int = 0, progress: bool = True, screen: str = "adaptive",
              numerical_rel: float | None = None, grit_orientations: bool = True,
              scratch_root: str | Path | None = None) -> Diagnosis:
     """The whole diagnosis of measured rows (see the module docstring); ``screen``: "all" runs every value of
-    the screening grid, "far" only its far end (a linear surrogate, half the screening runs); ``scratch_root``:
+    the screening grid, "far" only its far end (a linear surrogate, half the screening runs), "adaptive" the far
+    end first and the rest of the grid only for the leading candidates (:data:`LEAD_P`, :data:`LEAD_MAX`);
+    ``scratch_root``:
     where a local dask cluster keeps its scratch space (``scratch_root/.dask-scratch``; default the store)."""
-    if screen not in ("all", "far"):
-        raise DiagnoseError(f"screen = {screen!r}: allowed 'all' or 'far'")
+    if screen not in SCREENS:
+        raise DiagnoseError(f"screen = {screen!r}: allowed {list(SCREENS)}")
     if solver not in ("fem", "dem"):
         raise DiagnoseError(f"solver = {solver!r}: allowed ['dem', 'fem']")
     mechanisms = list(MECHANISMS) if mechanisms is None else list(mechanisms)
@@ -268,21 +316,11 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
     for k in refine:
         jobs.append((rows[k].case, None, None, solver, rows[k].test, FINER[resolution], str(store), rows[k].field))
         where.append(("fine", k))
-    # 3. screening jobs
-    scr = []
+    # 3. screening jobs (adaptive: the far end first)
+    first = "far" if screen == "adaptive" else screen
+    nodes_of = {m: _nodes(m, first) for m in mechanisms}
     for m in mechanisms:
-        for v in _nodes(m, screen):
-            if v == MECHANISMS[m].fitted.null:
-                continue
-            for k, r in enumerate(rows):
-                if r.role != "test":
-                    continue
-                lay = get_layout(r.case)
-                if _no_op(lay, m, float(v), solver, params, resolution):
-                    continue
-                jobs.append((r.case, m, float(v), solver, r.test, resolution, str(store), r.field))
-                where.append(("scr", m, float(v), k))
-                scr.append(len(jobs) - 1)
+        jobs += _screen_jobs(rows, m, nodes_of[m], solver, params, resolution, store, where)
     needs_matrix = any(r.field == "stiffness_n_per_mm" for r in test_rows) and "stiff_matrix" in mechanisms
     if needs_matrix:
         jobs.append(("matrix", None, None, solver, "bend", resolution, str(store), "stiffness_n_per_mm"))
@@ -291,12 +329,13 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         print(f"diagnose: {len(jobs)} model runs (stored ones are reused) in {store}", flush=True)
     scratch_root = store if scratch_root is None else scratch_root
     values = run_jobs(jobs, scheduler, workers, progress, scratch_root)
+    runs = {"model_runs": len(values), "reused": sum(1 for v in values if v[2])}
 
     k_matrix = None
     fine = {}
     screened = {}
     per_layout: dict[int, list[float]] = {}
-    for w, (val, comp) in zip(where, values):
+    for w, (val, comp, _) in zip(where, values):
         if isinstance(w, int):
             per_layout.setdefault(w, []).append(val)
         elif w[0] == "fine":
@@ -330,9 +369,9 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
 
     # surrogates on the test rows
     idx = [k for k, r in enumerate(rows) if r.role == "test"]
-    surrogates = {}
-    for m in mechanisms:
-        nodes = _nodes(m, screen)
+
+    def surrogate(m):
+        nodes = nodes_of[m]
         rel = np.zeros((nodes.size, len(idx)))
         for a, v in enumerate(nodes):
             for c, k in enumerate(idx):
@@ -341,7 +380,9 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                     if comp and rows[k].field == "stiffness_n_per_mm":
                         val = 1.0 / (1.0 / val + comp / k_matrix)
                     rel[a, c] = val / rows[k].layouts[0] - 1.0  # the effect on the first layout
-        surrogates[m] = Surrogate(m, nodes, rel)
+        return Surrogate(m, nodes, rel)
+
+    surrogates = {m: surrogate(m) for m in mechanisms}
     y = np.array([rows[k].value for k in idx])
     b = np.array([rows[k].baseline for k in idx])
     sig = np.array([math.sqrt((rows[k].sem or 0.0) ** 2 + rows[k].s_num ** 2 + rows[k].s_layout ** 2) for k in idx])
@@ -351,7 +392,28 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                             "pass --assumed-cv, --layout-seeds >= 2 or --refine-cases >= 1")
     feats = np.array([layout_features(rows[k].case) + [float(rows[k].quantity == q) for q in
                                                        sorted({rows[j].quantity for j in idx})[1:]] for k in idx])
+    leading = []
+    if screen == "adaptive" and mechanisms:
+        # the first stage's selection on the linear surrogates picks the leading candidates; only they are
+        # run at the rest of their grid (the final selection, its bootstrap and the gain use the result)
+        first_sel = stats.select(y, b, sig, surrogates, feats, np.random.default_rng(seed), bootstrap)
+        leading = leading_candidates(first_sel)
+        where2 = []
+        jobs2 = []
+        for m in leading:
+            rest = [v for v in theta_nodes(m) if float(v) not in set(nodes_of[m].tolist())]
+            jobs2 += _screen_jobs(rows, m, rest, solver, params, resolution, store, where2)
+            nodes_of[m] = theta_nodes(m)
+        if progress:
+            print(f"diagnose: leading candidates {leading or 'none'}: {len(jobs2)} more screening runs", flush=True)
+        values2 = run_jobs(jobs2, scheduler, workers, progress, scratch_root)
+        runs = {"model_runs": runs["model_runs"] + len(values2), "reused": runs["reused"] + sum(v[2] for v in values2)}
+        for w, (val, comp, _) in zip(where2, values2):
+            screened[(w[1], w[2], w[3])] = (val, comp)
+        for m in leading:
+            surrogates[m] = surrogate(m)
     sel = stats.select(y, b, sig, surrogates, feats, rng, bootstrap)
+    separability = _separability(b, sig, surrogates)
     rb, re_, folds, pred_cv = stats.held_out_gain(y, b, sig, surrogates, feats, rng, bootstrap)
     gain = {"rmse_baseline": rb, "rmse_extended": re_, "folds": folds, "pred_extended_cv": pred_cv.tolist(),
             "method": "leave-one-out over the test rows; the whole selection redone in each fold"}
@@ -364,8 +426,9 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
         jobs = [(rows[k].case, sel.cause, theta, solver, rows[k].test, resolution, str(store), rows[k].field)
                 for k in idx]
         vals = run_jobs(jobs, scheduler, workers, progress, scratch_root)
+        runs = {"model_runs": runs["model_runs"] + len(vals), "reused": runs["reused"] + sum(1 for v in vals if v[2])}
         full = []
-        for (val, comp), k in zip(vals, idx):
+        for (val, comp, _), k in zip(vals, idx):
             if comp and rows[k].field == "stiffness_n_per_mm":
                 val = 1.0 / (1.0 / val + comp / k_matrix)
             full.append(val)
@@ -379,5 +442,7 @@ def diagnose(measured: list[Measurement], solver: str = "fem", resolution: str =
                 "grit_orientations": grit_orientations, "screen": screen, "bootstrap": bootstrap,
                 "alpha": stats.ALPHA, "seed": seed,
                 "store": str(store), "features": list(FEATURES),
-                "screen_grid": {m: _nodes(m, screen).tolist() for m in mechanisms}}
-    return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings)
+                "screen_grid": {m: nodes_of[m].tolist() for m in mechanisms}, "leading": leading}
+    runs["computed"] = runs["model_runs"] - runs["reused"]
+    return Diagnosis(solver, resolution, rows, skipped, sel, surrogates, gain, rerun, notes, settings, runs,
+                     separability)

@@ -16,9 +16,9 @@ DATA = Path(__file__).parent / "data" / "fem_runs.json"
 
 
 class Stored:
-    def __init__(self, data):
+    def __init__(self, data, cases=None):
         self.data = data
-        self.cases = list(data["cases"])
+        self.cases = list(data["cases"]) if cases is None else list(cases)
         self.layouts = {k: Layout.from_dict(v) for k, v in data["cases"].items()}
         runs = [r for r in data["runs"] if "error" not in r]
         self.errors = [r for r in data["runs"] if "error" in r]
@@ -26,6 +26,10 @@ class Stored:
         self.b = np.array([base[c] for c in self.cases])
         self.features = np.array([layout_features(self.layouts[c]) for c in self.cases])
         self._runs = runs
+
+    def subset(self, cases) -> "Stored":
+        """The same runs on some of the cases only."""
+        return Stored(self.data, cases)
 
     def value(self, case, mech, theta, role):
         for r in self._runs:
@@ -67,8 +71,22 @@ class Stored:
         return out
 
 
-@pytest.fixture(scope="session")
-def stored():
+#: the planted tests' cases; the JSON's further cases (r60-800, r35-700: grains above the size law's 550 um
+#: reference) are the case-set experiment of docs/diagnosis.md ("What the cases can tell apart"), fixture stored_all
+PLANTED_CASES = ("r25-550", "r50-550", "mix-550-270", "row-face")
+
+
+def _load():
     if not DATA.is_file():
         pytest.fail(f"{DATA} missing: run tests/diagnose/data/make_fem_runs.py")
     return Stored(json.loads(DATA.read_text()))
+
+
+@pytest.fixture(scope="session")
+def stored_all():
+    return _load()
+
+
+@pytest.fixture(scope="session")
+def stored(stored_all):
+    return stored_all.subset(PLANTED_CASES)
