@@ -76,7 +76,7 @@ def _call(x, table, a, dt, step):
 
 
 # E_c, kn/ks, mu, E_pb, pb kn/ks, lambda, sigma_pb, tau_pb, sigma_cb, tau_cb, G_f (0: brittle)
-ROW = np.array([1e10, 1.0, 0.5, 2e10, 1.0, 1.0, 3e8, 5e8, 0.0, 0.0, 0.0])
+ROW = np.array([1e10, 1.0, 0.5, 2e10, 1.0, 1.0, 3e8, 5e8, 0.0, 0.0, 0.0, 0.0])   # TABLE_COLUMNS; G_f, psi 0
 
 
 def test_single_parallel_bond_breaks_at_closed_form_tensile_load():
