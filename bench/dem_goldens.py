@@ -47,12 +47,24 @@ TOLERANCES = {
 }
 
 
-def measure(name: str) -> dict:
+def measure(name: str, out_dir=None) -> dict:
     """Run golden ``name`` (:data:`RUNS`) on the shipped parameters; the quantities the golden holds."""
+    return quantities(name, run_golden(name, out_dir))
+
+
+def run_golden(name: str, out_dir=None):
+    """The ResultRecord of golden ``name``'s run; with ``out_dir`` its result.json and VTK series go there
+    (the outputs do not change the run)."""
     from cases import get_layout
     from dem.api import run
     case, test = RUNS[name]
-    rec = run(get_layout(case), test=test, resolution=RESOLUTION, seed=SEED, progress=False, vtk=False)
+    return run(get_layout(case), test=test, resolution=RESOLUTION, seed=SEED, progress=False,
+               vtk=out_dir is not None, out_dir=out_dir)
+
+
+def quantities(name: str, rec) -> dict:
+    """The quantities golden ``name`` holds, read from its run's record."""
+    _, test = RUNS[name]
     out = {"params_hash": rec.params_hash, "wall_s": rec.wall_s, "steps": rec.extra["steps"],
            "n_broken_bonds": rec.extra["n_broken_bonds"]}
     if test == "bend":

@@ -7,3 +7,16 @@ from dem import params as P
 def start_params():
     """Table 4 starting values for all levels (a complete, valid parameter document)."""
     return P.starting_params()
+
+
+@pytest.fixture(scope="session")
+def golden_matrix_bend():
+    """The matrix-bar golden's run (coarse, packing 0, shipped parameters, the code's bend protocol), made
+    once for the golden check and the loading-rate check."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[2] / "bench" / "dem_goldens.py"
+    spec = importlib.util.spec_from_file_location("dem_goldens", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.run_golden("matrix_bend")

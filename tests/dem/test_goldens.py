@@ -9,6 +9,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -22,10 +23,10 @@ def _script():
     return mod
 
 
-def _check(name):
+def _check(name, rec=None):
     g = GOLDENS["runs"][name]
     script = _script()
-    got = script.measure(name)
+    got = script.measure(name) if rec is None else script.quantities(name, rec)
     assert got["params_hash"] == g["params_hash"], (
         f"the shipped coarse parameters are not those golden {name!r} was made with (commit {g['commit']}): "
         f"regenerate the goldens with bench/dem_goldens.py in the commit that ships them")
@@ -41,8 +42,8 @@ def test_golden_tolerances_are_the_scripts():
         assert g["commit"] and g["command"] and g["date_utc"]
 
 
-def test_matrix_bar_bend_matches_golden():
-    _check("matrix_bend")
+def test_matrix_bar_bend_matches_golden(golden_matrix_bend):
+    _check("matrix_bend", golden_matrix_bend)
 
 
 def test_matrix_ucs_matches_golden():
@@ -50,5 +51,19 @@ def test_matrix_ucs_matches_golden():
 
 
 @pytest.mark.slow
-def test_table5_segment_bend_matches_golden():
-    _check("segment_bend")
+def test_table5_segment_bend_matches_golden(tmp_path):
+    """The golden's run, with its outputs written: besides the golden quantities, a failed bar with a crack
+    near midspan, the record and the VTK series."""
+    rec = _script().run_golden("segment_bend", out_dir=tmp_path)
+    _check("segment_bend", rec)
+    assert rec.stiffness_definition == "load_pin_travel"
+    assert rec.extra["stiffness_midspan_gauge_n_per_mm"] > rec.stiffness_n_per_mm
+    assert len(rec.crack_path_mm) >= 3
+    xs = np.array([p[0] for p in rec.crack_path_mm])
+    ys = np.array([p[1] for p in rec.crack_path_mm])
+    assert np.all(np.abs(xs - 15.0) < 12.5)                # inside the span
+    assert np.all((ys >= 0) & (ys <= 6.0))                 # reference (undeformed) coordinates
+    assert rec.extra["n_broken_bonds"] > 0
+    assert (tmp_path / "result.json").is_file()
+    assert (tmp_path / "dem_bend_particles.pvd").is_file() and (tmp_path / "dem_bend_bonds.pvd").is_file()
+    assert len(list(tmp_path.glob("dem_bend_particles_*.vtp"))) >= 2

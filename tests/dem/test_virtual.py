@@ -15,50 +15,35 @@ def _bar_peak(seed, velocity):
 
 
 @pytest.mark.slow
-def test_bend_peak_moves_less_than_2_percent_when_velocity_halves():
+def test_bend_peak_moves_less_than_2_percent_when_velocity_halves(golden_matrix_bend):
     """Matrix bar, shipped coarse parameters, the code's bend protocol at v (0.25 m/s) and v / 2, on the
     packings the shipped coarse level was fitted on (its provenance's matrix_packings: its matrix TRS is
     their mean): the mean peak moves less than 2 %, the rule that makes density scaling legitimate.
 
-    Why the mean: one packing's change is itself a draw (a rounding-level change of the force sums moves
-    one packing's change by about 0.2 points, docs/model-dem.md, Loading rate). Two processes."""
+    Why the mean: one packing's change is itself a draw; packing 0 alone moves 2.09 % (9434.6 N at v, the
+    matrix golden's run, against 9241.5 N at v / 2), above the bound the mean meets. Packing 0 at v is the
+    golden's run (tests/dem/conftest.py); the other five bends on two processes."""
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
 
     from dem import params as P
 
     v = BendProtocol().velocity_m_s
+    assert golden_matrix_bend.extra["protocol"]["velocity_m_s"] == v and golden_matrix_bend.seed == 0
     doc, _ = P.load(None, level="coarse")
     # the packings the shipped coarse level was fitted on; the file's coarse level predates the
     # provenance field and was fitted on three (seeds 0-2)
     seeds = range(doc["provenance"].get("matrix_packings", {}).get("coarse", 3))
-    jobs = [(sd, vel) for sd in seeds for vel in (v / 2, v)]            # the slow ones first
+    jobs = [(sd, vel) for sd in seeds for vel in (v / 2, v) if (sd, vel) != (0, v)]     # the slow ones first
     with ProcessPoolExecutor(max_workers=2, mp_context=mp.get_context("spawn")) as pool:
         peaks = dict(zip(jobs, pool.map(_bar_peak, *zip(*jobs))))
+    peaks[(0, v)] = golden_matrix_bend.peak_force_n
     changes = {sd: peaks[(sd, v)] / peaks[(sd, v / 2)] - 1 for sd in seeds}
     mean_change = abs(np.mean([peaks[(sd, v)] for sd in seeds]) / np.mean([peaks[(sd, v / 2)] for sd in seeds]) - 1)
     detail = ", ".join(f"seed {sd}: {peaks[(sd, v)]:.0f} / {peaks[(sd, v / 2)]:.0f} N ({100 * c:+.2f} %)"
                        for sd, c in changes.items())
     print(f"rate check, {v} against {v / 2} m/s: mean {100 * mean_change:.2f} %; {detail}")
     assert mean_change < 0.02, detail
-
-
-@pytest.mark.slow
-def test_segment_bend_record_crack_and_vtk(tmp_path):
-    """50 % segment, coarse: a failed bar with a crack near midspan, a record and the VTK series."""
-    rec = run("conc-50", out_dir=tmp_path, progress=False)
-    assert rec.trs_mpa is not None and rec.trs_mpa > 0
-    assert rec.stiffness_definition == "load_pin_travel" and rec.stiffness_n_per_mm > 0
-    assert rec.extra["stiffness_midspan_gauge_n_per_mm"] > rec.stiffness_n_per_mm
-    assert len(rec.crack_path_mm) >= 3
-    xs = np.array([p[0] for p in rec.crack_path_mm])
-    ys = np.array([p[1] for p in rec.crack_path_mm])
-    assert np.all(np.abs(xs - 15.0) < 12.5)                # inside the span
-    assert np.all((ys >= 0) & (ys <= 6.0))                 # reference (undeformed) coordinates
-    assert rec.extra["n_broken_bonds"] > 0
-    assert (tmp_path / "result.json").is_file()
-    assert (tmp_path / "dem_bend_particles.pvd").is_file() and (tmp_path / "dem_bend_bonds.pvd").is_file()
-    assert len(list(tmp_path.glob("dem_bend_particles_*.vtp"))) >= 2
 
 
 def test_grit_shear_critical_force_is_first_drop_not_maximum():

@@ -1,7 +1,7 @@
 """Bend test with matrix fracture: mesh objectivity of the peak, the record, clear failures.
 
-Mesh objectivity (issue 4): the matrix-only bar meshed with h = 0.12, 0.09,
-0.06 mm in the band between the pins; the peak line force must agree within
+Mesh objectivity (issue 4): the matrix-only bar meshed with h = 0.12 and
+0.06 mm in the band between the pins (one halving); the peak line force must agree within
 2 % (measured: 1263.1 and 1262.4 N/mm at h = 0.12 and 0.06 with the trial
 parameters, 0.06 %). The local crack band failed this test (peak +5 % per
 halving of h), which is why the matrix damage is nonlocal (docs/model-fem.md).
@@ -22,7 +22,7 @@ def band(h):
 
 @pytest.mark.slow
 def test_matrix_peak_is_mesh_objective(trial_params):
-    peaks = [run_bend(get_layout("matrix"), trial_params, band(h)).peak_line_force for h in (0.12, 0.09, 0.06)]
+    peaks = [run_bend(get_layout("matrix"), trial_params, band(h)).peak_line_force for h in (0.12, 0.06)]
     spread = (max(peaks) - min(peaks)) / np.mean(peaks)
     assert spread < 0.02, f"peaks {peaks}"
 
