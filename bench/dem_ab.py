@@ -12,8 +12,9 @@ is copied into a temporary folder as package ``dem_base`` (its imports are relat
 beside this checkout's ``dem``), both build the same layout at the same level (shipped parameters
 of this checkout, pins moving down at 0.05 m/s), warm up 3000 steps, and then run alternately, a
 block of steps at a time, for ``--rounds`` rounds. The result is the median of the per-round
-ratios this / base of the time per step, with each round's times; the two states are checked
-equal at the end (both steps are bit-identical to the reference, tests/dem/test_kernels_equivalence.py).
+ratios this / base of the time per step, with each round's times and the load average; the two
+states (``STATE``) are checked equal at the end (both steps are bit-identical to the reference,
+tests/dem/test_kernels_equivalence.py).
 Prints and writes JSON. The thread count is set before dem is imported (DTRS_DEM_THREADS).
 """
 
@@ -31,6 +32,9 @@ import time
 from cases import atomic_write_text
 
 BLOCK = {"coarse": 2000, "default": 500, "fine": 150}
+#: the state compared at the end, bit for bit
+STATE = ("x", "v", "th", "w", "f", "tq", "pb_fs", "pb_m", "pb_kap", "c_fs", "pb_ok", "cb_ok", "brk_step", "brk_mode",
+         "released", "cfs", "wforce", "cx", "cv", "cw")
 
 
 def main(argv=None):
@@ -72,6 +76,7 @@ def main(argv=None):
         return _bends(args, tmp)
     doc = P.load()[0]
     rows = []
+    load_start = os.getloadavg()
     for name, res in cases:
         layout = get_layout(name)
         spec = layout.specimen
@@ -95,9 +100,10 @@ def main(argv=None):
                 t.append((time.perf_counter() - t0) / n * 1e6)
             times.append(t)
         times = np.array(times)
-        same = bool(np.array_equal(sims[0].x, sims[1].x) and np.array_equal(sims[0].f, sims[1].f))
+        same = all(np.array_equal(getattr(sims[0], a), getattr(sims[1], a)) for a in STATE)
         ratio = float(np.median(times[:, 1] / times[:, 0]))
-        row = {"case": name, "resolution": res, "threads": args.threads, "n_particles": int(sims[1].n),
+        row = {"case": name, "resolution": res, "threads": args.threads, "loadavg_1_5_15": os.getloadavg(),
+               "n_particles": int(sims[1].n),
                "n_bonds": int(len(sims[1].bi)), "block_steps": n, "base_us_per_step": np.round(times[:, 0], 2).tolist(),
                "this_us_per_step": np.round(times[:, 1], 2).tolist(), "median_ratio_this_over_base": ratio,
                "min_base_us": float(times[:, 0].min()), "min_this_us": float(times[:, 1].min()),
@@ -109,7 +115,8 @@ def main(argv=None):
               f"states equal: {same}", flush=True)
     out = {"benchmark": "dem step A/B, interleaved in one process", "base_root": os.path.abspath(args.base_root),
            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-           "machine": {"cpus": os.cpu_count(), "platform": platform.platform()}, "rows": rows}
+           "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+           "loadavg_1_5_15_start": load_start, "loadavg_1_5_15_end": os.getloadavg(), "rows": rows}
     atomic_write_text(args.out, json.dumps(out, indent=1))
     shutil.rmtree(tmp, ignore_errors=True)
     print(f"wrote {args.out}")

@@ -41,6 +41,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .bundles import R_FX, R_FY, R_TA, R_TB, BondState
 from .params import TABLE_COLUMNS
 
 # columns of the family table, by name (dem.params.TABLE_COLUMNS)
@@ -272,10 +273,10 @@ def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
 
 # ----------------------------------------------------------------- kernel over all bonds
 @njit(cache=True)
-def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
-                brk_step, brk_mode, brk_xy, released):
-    """Update bond b's state by :func:`bond_law` (break what fails); return (F_x, F_y on j, torque on i,
-    torque on j). The stiffnesses by the one-bond entry points (the expressions of :func:`bond_constants`)."""
+def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, table, dt, step, st):
+    """Update bond b's state ``st`` (dem.bundles.BondState) by :func:`bond_law` (break what fails); return
+    (F_x, F_y on j, torque on i, torque on j). The stiffnesses by the one-bond entry points (the expressions of
+    :func:`bond_constants`)."""
     i = bi[b]
     j = bj[b]
     ra = r[i]
@@ -284,43 +285,53 @@ def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_
     kn, ks = contact_stiffness(ra, rb, table[f, C_EC], table[f, C_KNKS])
     area, inertia, rad, knb, ksb = parallel_bond_geometry(ra, rb, table[f, C_LAM], table[f, C_PBE],
                                                           table[f, C_PBKNKS])
-    pb0 = pb_ok[b] == 1
-    cb0 = cb_ok[b] == 1
+    pb0 = st.pb_ok[b] == 1
+    cb0 = st.cb_ok[b] == 1
     d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1],
                                           w[i], w[j], ra, rb, dt)
     (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
         d, nx, ny, dus, dth, ra, rb, bd0[b], kn, knb, table[f, C_KNKS], table[f, C_MU], table[f, C_CBSIG],
         table[f, C_CBTAU], table[f, C_LAM],
-        table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU], table[f, C_PBGF], pb0, cb0, c_fs[b], pb_fs[b],
-        pb_m[b], pb_kap[b])
-    store_bond(b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
-               x[i, 0] + nx * ra, x[i, 1] + ny * ra, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, brk_step, brk_mode,
-               brk_xy, released)
+        table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU], table[f, C_PBGF], pb0, cb0, st.c_fs[b],
+        st.pb_fs[b], st.pb_m[b], st.pb_kap[b])
+    store_bond(st, b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
+               x[i, 0], x[i, 1], ra, nx, ny)
     return fx, fy, ta, tb
 
 
 @njit(cache=True, inline="always")
-def store_bond(b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step, bx, by,
-               pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, brk_step, brk_mode, brk_xy, released):
-    """Write bond b's new state from :func:`bond_law`'s results (pb0, cb0: its parts intact before; bx, by:
-    the break point, on A's surface towards B), in the order every pass adds its released energy."""
-    c_fs[b] = cfs_n
+def store_bond(st, b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step, xa, ya, ra,
+               nx, ny):
+    """Write bond b's new state into ``st`` (dem.bundles.BondState) from :func:`bond_law`'s results: the only
+    write-back, which every pass inlines. pb0, cb0: its parts intact before the step; the break point
+    (xa + nx ra, ya + ny ra) is on A's surface towards B (xa, ya, ra: A's position and radius, (nx, ny) the
+    unit normal from A to B). The released energy is added contact bond first, then parallel bond."""
+    st.c_fs[b] = cfs_n
     if pb0:
-        pb_fs[b] = pbfs
-        pb_m[b] = pbm
-        pb_kap[b] = kap
+        st.pb_fs[b] = pbfs
+        st.pb_m[b] = pbm
+        st.pb_kap[b] = kap
     if cb0 and not cb_n:
-        cb_ok[b] = 0
-        released[b] += rel_cb
+        st.cb_ok[b] = 0
+        st.released[b] += rel_cb
     if rel_pb != 0.0:
-        released[b] += rel_pb
+        st.released[b] += rel_pb
     if pb0 and not pb_n:
-        pb_ok[b] = 0
+        st.pb_ok[b] = 0
     if broke:
-        brk_step[b] = step
-        brk_mode[b] = mode
-        brk_xy[b, 0] = bx
-        brk_xy[b, 1] = by
+        st.brk_step[b] = step
+        st.brk_mode[b] = mode
+        st.brk_xy[b, 0] = xa + nx * ra
+        st.brk_xy[b, 1] = ya + ny * ra
+
+
+@njit(cache=True, inline="always")
+def store_row(rows, k, fx, fy, ta, tb):
+    """rows[k] = a pair's force row (columns dem.bundles.R_*: F_x, F_y on the second end, torques on the ends)."""
+    rows[k, R_FX] = fx
+    rows[k, R_FY] = fy
+    rows[k, R_TA] = ta
+    rows[k, R_TB] = tb
 
 
 @njit(cache=True, parallel=True)
@@ -329,9 +340,9 @@ def bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap
     """All bonds in parallel; bforce[b] is the force on bj[b] (minus it on bi[b]),
     btorque[b] the torques on bi[b], bj[b]. ``released[b]`` accumulates the spring
     energy lost when a bond part softens or breaks (J per m). Particles then :func:`gather`."""
+    st = BondState(pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, brk_step, brk_mode, brk_xy, released)
     for b in prange(bi.shape[0]):
-        fx, fy, ti, tj = bond_update(b, x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
-                                     dt, step, brk_step, brk_mode, brk_xy, released)
+        fx, fy, ti, tj = bond_update(b, x, v, w, r, bi, bj, bfam, bd0, table, dt, step, st)
         bforce[b, 0] = fx
         bforce[b, 1] = fy
         btorque[b, 0] = ti
@@ -457,23 +468,23 @@ def bond_constants(r, bi, bj, bfam, bd0, table):
 
 
 
-def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
-               bft, brk_step, brk_mode, brk_xy, released, scatter, pf, ptq, rows=True):
-    """All bonds by :func:`bond_law` with the per-bond constants ``bk`` (:func:`bond_constants`), on flat
-    views of the positions, velocities and forces (x, v, pf of length 2n: x[2p], x[2p + 1]) and of ``bk``
-    (3 nb: bk[3b + K_D0]): a 2D index multiplies by the run-time row length, a flat one shifts;
-    bft[b] = (F_x, F_y on bj[b], torque on bi[b], torque on bj[b]), written only if ``rows`` (the
-    steps call it with rows on the last step of a chunk only: nothing reads the rows within a
-    chunk, and the 32-byte store per bond and step is a tenth of the pass's memory traffic).
+def _bond_pass(x, v, w, r, pf, ptq, bonds, st, table, dt, step, scatter, rows):
+    """All bonds ``bonds`` (dem.bundles.Bonds) by :func:`bond_law`, their state ``st`` written back by
+    :func:`store_bond`, on flat views of the positions, velocities and forces (x, v, pf of length 2n: x[2p],
+    x[2p + 1]) and flat per-bond constants (bonds.bk[3b + K_D0], :func:`bond_constants`): a 2D index
+    multiplies by the run-time row length, a flat one shifts. bonds.bft[b] = the bond's row (columns
+    dem.bundles.R_*), written only if ``rows`` (the steps call it with rows on the last step of a chunk only:
+    nothing reads the rows within a chunk, and the 32-byte store per bond and step is a tenth of the pass's
+    memory traffic).
 
     ``scatter`` (the pass runs serial; in parallel it would race) also adds each bond's row into
     the particles' forces pf and torques ptq (zeroed by the caller) as it goes, in increasing
     bond order: the same sums, in the same order, as :func:`gather` over the bond CSR
-    (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass.
-
-    The state is written back here, not by :func:`store_bond`: a serial numba loop that calls a
-    function with many array arguments pays their reference counting on every call (docs/speed.md);
-    the writes are those of :func:`store_bond`, in its order (tests/dem/test_kernels_equivalence.py)."""
+    (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass."""
+    bi = bonds.bi
+    bj = bonds.bj
+    bfam = bonds.bfam
+    bk = bonds.bk
     for b in prange(bi.shape[0]):
         i = bi[b]
         j = bj[b]
@@ -483,37 +494,19 @@ def _bond_pass(x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, 
         j2 = 2 * j
         b3 = 3 * b
         f = bfam[b]
-        pb0 = pb_ok[b] == 1
-        cb0 = cb_ok[b] == 1
+        pb0 = st.pb_ok[b] == 1
+        cb0 = st.cb_ok[b] == 1
         d, nx, ny, dus, dth = pair_kinematics(x[i2], x[i2 + 1], x[j2], x[j2 + 1], v[i2], v[i2 + 1], v[j2], v[j2 + 1],
                                               w[i], w[j], ra, rb, dt)
         (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
             d, nx, ny, dus, dth, ra, rb, bk[b3 + K_D0], bk[b3 + K_KN], bk[b3 + K_KNB], table[f, C_KNKS],
             table[f, C_MU], table[f, C_CBSIG],
             table[f, C_CBTAU], table[f, C_LAM], table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU],
-            table[f, C_PBGF], pb0, cb0, c_fs[b], pb_fs[b], pb_m[b], pb_kap[b])
-        c_fs[b] = cfs_n
-        if pb0:
-            pb_fs[b] = pbfs
-            pb_m[b] = pbm
-            pb_kap[b] = kap
-        if cb0 and not cb_n:
-            cb_ok[b] = 0
-            released[b] += rel_cb
-        if rel_pb != 0.0:
-            released[b] += rel_pb
-        if pb0 and not pb_n:
-            pb_ok[b] = 0
-        if broke:
-            brk_step[b] = step
-            brk_mode[b] = mode
-            brk_xy[b, 0] = x[i2] + nx * ra
-            brk_xy[b, 1] = x[i2 + 1] + ny * ra
+            table[f, C_PBGF], pb0, cb0, st.c_fs[b], st.pb_fs[b], st.pb_m[b], st.pb_kap[b])
+        store_bond(st, b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
+                   x[i2], x[i2 + 1], ra, nx, ny)
         if rows:
-            bft[b, 0] = fx
-            bft[b, 1] = fy
-            bft[b, 2] = ta
-            bft[b, 3] = tb
+            store_row(bonds.bft, b, fx, fy, ta, tb)
         if scatter:
             pf[i2] -= fx
             pf[i2 + 1] -= fy

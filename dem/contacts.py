@@ -23,7 +23,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics, twin
+from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics, store_row, twin
+from .bundles import G_NX, G_NY, G_R, G_X, G_Y
 
 WALL_CIRCLE, WALL_PLANE = 0, 1
 
@@ -205,13 +206,13 @@ def contact_strain_energy(x, r, pfam, ci, cj, cfs, table):
 def wall_overlap(wtype, geo, px, py, rad):
     """Overlap (m, > 0 in contact) and unit normal pointing from the wall into the particle."""
     if wtype == WALL_CIRCLE:
-        dx = px - geo[0]
-        dy = py - geo[1]
+        dx = px - geo[G_X]
+        dy = py - geo[G_Y]
         d = math.sqrt(dx * dx + dy * dy)
-        return geo[2] + rad - d, dx / d, dy / d
+        return geo[G_R] + rad - d, dx / d, dy / d
     # half-plane: particles live where n . (x - p) > 0
-    s = (px - geo[0]) * geo[2] + (py - geo[1]) * geo[3]
-    return rad - s, geo[2], geo[3]
+    s = (px - geo[G_X]) * geo[G_NX] + (py - geo[G_Y]) * geo[G_NY]
+    return rad - s, geo[G_NX], geo[G_NY]
 
 
 @njit(cache=True)
@@ -252,9 +253,9 @@ def wall_candidates(x, r, wtype, wgeo, margin):
     for wl in range(len(wtype)):
         g = wgeo[wl]
         if wtype[wl] == WALL_CIRCLE:
-            s = np.hypot(x[:, 0] - g[0], x[:, 1] - g[1]) - g[2] - r
+            s = np.hypot(x[:, 0] - g[G_X], x[:, 1] - g[G_Y]) - g[G_R] - r
         else:
-            s = (x[:, 0] - g[0]) * g[2] + (x[:, 1] - g[1]) * g[3] - r
+            s = (x[:, 0] - g[G_X]) * g[G_NX] + (x[:, 1] - g[G_Y]) * g[G_NY] - r
         sel = np.nonzero(s < margin)[0]
         idx.append(sel)
         ptr.append(ptr[-1] + len(sel))
@@ -278,21 +279,27 @@ def contact_law(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt, ec, knks
     return -fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra, -fs * rb, fs
 
 
-def _contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft):
-    """:func:`contact_forces` into one (nc, 4) row per contact: (F_x, F_y on cj[k], torque on ci[k], on cj[k])."""
+def _contact_pass(p, con, table, dt, cft):
+    """:func:`contact_forces` for the contacts ``con`` (dem.bundles.Contacts) of the particles ``p``
+    (dem.bundles.Particles) into one (nc, 4) row per contact, cft[k] = (F_x, F_y on cj[k], torque on ci[k], on
+    cj[k]) (columns dem.bundles.R_*)."""
+    x = p.x
+    v = p.v
+    w = p.w
+    r = p.r
+    ci = con.ci
+    cj = con.cj
+    cfs = con.cfs
     for k in prange(ci.shape[0]):
         # a call on scalars (a call with array arguments costs their refcounting per call)
         i = ci[k]
         j = cj[k]
-        f = pair_family(pfam[i], pfam[j])
+        f = pair_family(p.pfam[i], p.pfam[j])
         fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1],
                                          w[i], w[j], r[i], r[j], dt, table[f, C_EC], table[f, C_KNKS],
                                          table[f, C_MU], cfs[k])
         cfs[k] = fs
-        cft[k, 0] = fx
-        cft[k, 1] = fy
-        cft[k, 2] = ta
-        cft[k, 3] = tb
+        store_row(cft, k, fx, fy, ta, tb)
 
 
 #: serial only (the one-thread step; the threads' step computes its contacts in dem.owned)
@@ -311,9 +318,9 @@ def wall_candidates_nb(x, r, wtype, wgeo, margin):
         g = wgeo[wl]
         for p in range(n):
             if wtype[wl] == WALL_CIRCLE:
-                s = math.hypot(x[p, 0] - g[0], x[p, 1] - g[1]) - g[2] - r[p]
+                s = math.hypot(x[p, 0] - g[G_X], x[p, 1] - g[G_Y]) - g[G_R] - r[p]
             else:
-                s = (x[p, 0] - g[0]) * g[2] + (x[p, 1] - g[1]) * g[3] - r[p]
+                s = (x[p, 0] - g[G_X]) * g[G_NX] + (x[p, 1] - g[G_Y]) * g[G_NY] - r[p]
             if s < margin:
                 idx[m] = p
                 m += 1

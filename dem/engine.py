@@ -25,6 +25,7 @@ import numba
 import numpy as np
 
 from .bonds import C_CBSIG, C_EC, C_PBGF, C_PBSIG, K_KNB, bond_constants, bond_strain_energy, particle_csr, pb_ductility
+from .bundles import BondState, Bonds, Clumps, Contacts, Particles, ThreadLists, Walls
 from .contacts import (WALL_CIRCLE, WALL_PLANE, contact_strain_energy, find_pairs, wall_candidates_nb,
                        wall_strain_energy)
 from .errors import DemInstabilityError
@@ -285,10 +286,9 @@ class Simulation:
         self.widx = self.widx[keep].astype(np.int64)
         self.wptr = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
 
-    def _thread_lists(self) -> tuple:
+    def _thread_lists(self) -> ThreadLists:
         """The owned ranges and the threads' bond and contact lists of the multi-thread step (dem.owned),
-        for ``self.threads``: (tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends,
-        pe_ptr, kc_ptr, kc_idx, sg_ptr, sg_lo, sg_hi, sg_run).
+        for ``self.threads`` (dem.bundles.ThreadLists).
         The bond lists are kept (bonds are never removed, broken ones stay in place); the contact
         lists follow the contact list (rebuilt with it)."""
         nthr = self.threads
@@ -297,8 +297,8 @@ class Simulation:
             z = np.zeros(0, np.int64)
             zu, zi, z8 = np.zeros(1, np.uint64), np.zeros(0, np.uint32), np.zeros(0, np.uint8)
             two = np.zeros(2, np.int64)
-            return (np.array([0, self.n], np.int64), zu, zi, z8, z, zu, zi, z8, z, z, two, two, z, two, z, z,
-                    np.zeros(0, np.bool_))
+            return ThreadLists(np.array([0, self.n], np.int64), zu, zi, z8, z, zu, zi, z8, z, z, two, two, z, two, z,
+                               z, np.zeros(0, np.bool_))
         if getattr(self, "_tl_threads", None) != nthr:
             self._tl_threads = nthr
             self._tp = thread_ranges(self.n, self.bi, self.bj, nthr)
@@ -312,7 +312,24 @@ class Simulation:
             self._pends = np.union1d(self._bl[4], self._cl[4]).astype(np.int64)
             self._pe_ptr = np.searchsorted(self._pends, self._tp).astype(np.int64)
         bl, cl = self._bl, self._cl
-        return (self._tp, *bl[:4], *cl[:4], self._pends, self._pe_ptr, *self._kc, *self._sg)
+        return ThreadLists(self._tp, *bl[:4], *cl[:4], self._pends, self._pe_ptr, *self._kc, *self._sg)
+
+    def bundles(self) -> tuple:
+        """The step's bundles of this state (dem.bundles): (Particles, Bonds, BondState, Contacts, Walls, Clumps),
+        views of the arrays, not copies. Built anew before each chunk: the contact list and the wall candidates
+        are new arrays after a rebuild."""
+        return (Particles(self.x, self.v, self.th, self.w, self.r, self.inv_m, self.inv_i, self.active, self.pfam,
+                          self.f, self.tq, self.x_ref),
+                Bonds(self._bi32, self._bj32, self._bfam8, self.bk.reshape(-1), self.bft),
+                BondState(self.pb_ok, self.cb_ok, self.pb_fs, self.pb_m, self.pb_kap, self.c_fs, self.brk_step,
+                          self.brk_mode, self.brk_xy, self.released),
+                Contacts(self.ci, self.cj, self.cfs),
+                Walls(self.wtype, self.wgeo, self.wvel, self.wkn, self.wptr, self.widx, self.wforce, self.wsum),
+                self._clumps())
+
+    def _clumps(self) -> Clumps:
+        return Clumps(self.cx, self.cv, self.cth, self.cw, self.c_inv_m, self.c_inv_i, self.cptr_c, self.cmem,
+                      self.crel)
 
     def run_steps(self, nsteps: int, chunk: int = 200):
         """Advance nsteps steps (contact lists rebuilt at least every ``chunk`` steps)."""
@@ -347,15 +364,8 @@ class Simulation:
                 self._rebuild_walls(margin=self.skin + wall_travel)
             else:
                 self._rebuild(margin=self.skin + wall_travel)
-            part = self._thread_lists()
-            got = advance(k, self.dt, self.alpha, self.step, 0.5 * self.skin, self.threads,
-                          self.x, self.v, self.th, self.w, self.r, self.inv_m, self.inv_i, self.active, self.pfam,
-                          self._bi32, self._bj32, self._bfam8, self.bk, self.pb_ok, self.cb_ok, self.pb_fs,
-                          self.pb_m, self.pb_kap, self.c_fs, self.table, self.bft, self.brk_step, self.brk_mode,
-                          self.brk_xy, self.released, self.ci, self.cj, self.cfs,
-                          self.wtype, self.wgeo, self.wvel, self.wkn, self.wptr, self.widx, self.wforce,
-                          self.cx, self.cv, self.cth, self.cw, self.c_inv_m, self.c_inv_i, self.cptr_c, self.cmem,
-                          self.crel, self.f, self.tq, self.x_ref, self.acc, self.wsum, *part)
+            got = advance(k, self.dt, self.alpha, self.step, 0.5 * self.skin, self.threads, *self.bundles(),
+                          self._thread_lists(), self.table, self.acc)
             self.step += got
             done += got
             self.check()
@@ -445,5 +455,4 @@ class Simulation:
         return self.wsum[k] / max(self._last_steps, 1)
 
     def place_clumps(self):
-        place_clump_members(self.cx, self.cv, self.cth, self.cw, self.cptr_c, self.cmem, self.crel, self.x, self.v,
-                            self.w)
+        place_clump_members(self._clumps(), self.x, self.v, self.w)

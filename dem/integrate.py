@@ -34,6 +34,7 @@ from numba import njit, prange
 
 from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass, contact_stiffness, gather,
                     parallel_bond_geometry, twin)
+from .bundles import G_X, G_Y, R_FX, R_FY, R_TA, R_TB, Clumps, Copies, Work
 from .contacts import contact_forces, contact_pass, wall_forces
 from .kick import (_damped, _damped_kick, add_and_clear, drift_clumps_in,  # noqa: F401 (re-exported)
                    kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range, place_clump_members_in, sum4)
@@ -64,15 +65,16 @@ def kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt):
 
 
 @njit(cache=True)
-def kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
-    """Half kick of every clump (:func:`dem.kick.kick_clumps_in`); returns the damping work."""
-    return kick_clumps_in(np.arange(cx.shape[0]), cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt)
+def kick_clumps(cl, x, f, tq, alpha, half_dt):
+    """Half kick of every clump of ``cl`` (dem.bundles.Clumps; :func:`dem.kick.kick_clumps_in`); returns the
+    damping work."""
+    return kick_clumps_in(np.arange(cl.cx.shape[0]), cl, x, f, tq, alpha, half_dt)
 
 
 @njit(cache=True)
-def place_clump_members(cx, cv, cth, cw, cptr, cmem, crel, x, v, w):
+def place_clump_members(cl, x, v, w):
     """Members follow their clump (:func:`dem.kick.place_clump_members_in`)."""
-    place_clump_members_in(np.arange(cx.shape[0]), cx, cv, cth, cw, cptr, cmem, crel, x, v, w)
+    place_clump_members_in(np.arange(cl.cx.shape[0]), cl, x, v, w)
 
 
 @njit(cache=True)
@@ -104,15 +106,16 @@ def advance_reference(nsteps, dt, alpha, step0, half_skin,
     wold = np.empty((nw, 2))
     lim2 = half_skin * half_skin
     has_clumps = cx.shape[0] > 0
+    cl = Clumps(cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel)
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
     acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
     if has_clumps:
-        acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-        drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+        acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
+        drift_clumps(cl, x, v, w, dt)
     for s in range(nsteps):
         for wl in range(nw):
-            wgeo[wl, 0] += dt * wvel[wl, 0]
-            wgeo[wl, 1] += dt * wvel[wl, 1]
+            wgeo[wl, G_X] += dt * wvel[wl, 0]
+            wgeo[wl, G_Y] += dt * wvel[wl, 1]
             wold[wl, 0] = wforce[wl, 0]
             wold[wl, 1] = wforce[wl, 1]
         compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt,
@@ -136,15 +139,15 @@ def advance_reference(nsteps, dt, alpha, step0, half_skin,
             # second half kick only: the state is left on-step (x_n, v_n)
             acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
             if has_clumps:
-                acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                place_clump_members(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+                acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
+                place_clump_members(cl, x, v, w)
             return s + 1
         # second half kick of this step, first half kick and drift of the next, in one pass
         acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, True)
         if has_clumps:
-            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-            acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-            drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+            acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
+            acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
+            drift_clumps(cl, x, v, w, dt)
     return nsteps
 
 
@@ -187,168 +190,150 @@ kick_drift_ser, kick_drift = twin(_kick_drift)
 def add_contact_rows(ci, cj, cft, fc, tc, f, tq):
     """f, tq += each particle's contacts' sum, the sum taken in increasing contact order (that of
     the contact CSR, dem.bonds.particle_csr) into fc, tc, which are left zeroed: what
-    dem.bonds.gather_all adds for the contacts, bit for bit, without its indirect pass."""
+    dem.bonds.gather adds for the contacts, bit for bit, without its indirect pass. cft: the contacts'
+    rows (columns dem.bundles.R_*)."""
     for k in range(ci.shape[0]):
         i = ci[k]
         j = cj[k]
-        fc[i, 0] -= cft[k, 0]
-        fc[i, 1] -= cft[k, 1]
-        tc[i] += cft[k, 2]
-        fc[j, 0] += cft[k, 0]
-        fc[j, 1] += cft[k, 1]
-        tc[j] += cft[k, 3]
+        fc[i, 0] -= cft[k, R_FX]
+        fc[i, 1] -= cft[k, R_FY]
+        tc[i] += cft[k, R_TA]
+        fc[j, 0] += cft[k, R_FX]
+        fc[j, 1] += cft[k, R_FY]
+        tc[j] += cft[k, R_TB]
     add_and_clear(0, f.shape[0], fc, tc, f, tq)
 
 
 @njit(cache=True)
-def advance(nsteps, dt, alpha, step0, half_skin, nthr,
-            x, v, th, w, r, inv_m, inv_i, active, pfam,
-            bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
-            bft, brk_step, brk_mode, brk_xy, released,
-            ci, cj, cfs,
-            wtype, wgeo, wvel, wkn, wptr, widx, wforce,
-            cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel,
-            f, tq, x_ref, acc, wsum,
-            tp, bl_ptr, bl_idx, bl_flag, bcross, cl_ptr, cl_idx, cl_flag, ccross, pends, pe_ptr, kc_ptr, kc_idx,
-            sg_ptr, sg_lo, sg_hi, sg_run):
+def advance(nsteps, dt, alpha, step0, half_skin, nthr, p, bonds, st, con, walls, cl, thr, table, acc):
     """Run up to nsteps velocity-Verlet steps; stop early (return the count) when a particle
-    has moved half_skin since the contact list was built, or a position is not finite.
+    has moved half_skin since the contact list was built (p.x_ref), or a position is not finite.
+
+    p, bonds, st, con, walls, cl, thr: the dem.bundles Particles, Bonds, BondState, Contacts, Walls, Clumps and
+    ThreadLists; table the family table (columns dem.bonds.C_*); dt s, alpha the local damping, step0 the
+    step count at the start, nthr the threads.
 
     The same steps, operation for operation, as :func:`advance_reference` (bit-identical
     state; only the damping work, a diagnostic sum, is added up in another order: the
     vectorised kick, :func:`dem.kick.kick_drift_flat`, per thread). On one thread (nthr = 1) the
     bond pass adds each bond into its particles as it goes (dem.bonds._bond_pass); on nthr > 1
     threads each step is one parallel region in which each thread computes the pairs of the
-    particles it owns and kicks them (dem.owned; the ranges ``tp`` and the thread pair lists
-    ``bl_*``, ``cl_*`` of :func:`dem.owned.thread_ranges` / :func:`dem.owned.pair_lists`; bcross,
-    ccross, pends: the crossing bonds, contacts and their end particles, pends[pe_ptr[t]:pe_ptr[t+1]]
-    thread t's; kc_idx[kc_ptr[t]:kc_ptr[t+1]]
-    the clumps whose members thread t owns, kc_idx[kc_ptr[nthr]:] the others, kicked after the region;
-    sg_*: the threads' bond entries cut into runs and lists, :func:`dem.owned.bond_runs`).
+    particles it owns and kicks them (dem.owned, on the lists ``thr``).
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
-    wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
+    walls.wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
+    x = p.x
+    v = p.v
+    th = p.th
+    w = p.w
+    f = p.f
+    tq = p.tq
+    inv_m = p.inv_m
+    inv_i = p.inv_i
+    active = p.active
+    x_ref = p.x_ref
+    wgeo = walls.wgeo
+    wvel = walls.wvel
+    wforce = walls.wforce
+    wsum = walls.wsum
     half_dt = 0.5 * dt
     n = x.shape[0]
-    nw = wtype.shape[0]
+    nw = walls.wtype.shape[0]
+    nb = bonds.bi.shape[0]
+    nc = con.ci.shape[0]
     wold = np.empty((nw, 2))
     lim2 = half_skin * half_skin
-    has_clumps = cx.shape[0] > 0
-    has_contacts = ci.shape[0] > 0
+    has_clumps = cl.cx.shape[0] > 0
+    has_contacts = nc > 0
     par = nthr > 1
-    fc = np.zeros((n, 2))        # each particle's contacts' sum (add_contact_rows, dem.owned)
-    tc = np.zeros(n)
-    cft = np.empty((ci.shape[0], 4))
     # the kick-drift of the steps in the middle of the chunk runs on flat views (kick_drift_flat)
-    v1 = v.reshape(2 * n)
-    x1 = x.reshape(2 * n)
-    f1 = f.reshape(2 * n)
-    bk1 = bk.reshape(bk.size)    # the one-thread bond pass reads the per-bond constants flat
     inv_m2 = np.empty(2 * n)
     active2 = np.empty(2 * n, active.dtype)
-    for p in range(n):
-        inv_m2[2 * p] = inv_m[p]
-        inv_m2[2 * p + 1] = inv_m[p]
-        active2[2 * p] = active[p]
-        active2[2 * p + 1] = active[p]
-    eb2 = np.empty(2 * n)
-    eb1 = np.empty(n)
-    # the threads' step: the copies of the crossing pairs, the wall rows, the damping sums
-    nb_g = bi.shape[0] if par else 0
-    nc_g = ci.shape[0] if par else 0
+    for q in range(n):
+        inv_m2[2 * q] = inv_m[q]
+        inv_m2[2 * q + 1] = inv_m[q]
+        active2[2 * q] = active[q]
+        active2[2 * q + 1] = active[q]
+    wk = Work(x.reshape(2 * n), v.reshape(2 * n), f.reshape(2 * n), inv_m2, active2, np.empty(2 * n), np.empty(n),
+              np.zeros((n, 2)), np.zeros(n), np.empty((nc, 4)), np.zeros((walls.widx.shape[0], 3)), np.zeros(nthr))
+    # the threads' step: the copies of the crossing pairs (two buffers: step s reads buffer s & 1 and writes
+    # the other)
+    nb_g = nb if par else 0
+    nc_g = nc if par else 0
     ng = n if par else 0
-    gx = np.empty((2, ng, 2))        # two buffers: step s reads buffer s & 1 and writes the other
-    gv = np.empty((2, ng, 2))
-    gw = np.empty((2, ng))
-    g_pb_ok = np.empty((2, nb_g), pb_ok.dtype)
-    g_cb_ok = np.empty((2, nb_g), cb_ok.dtype)
-    g_pb_fs = np.empty((2, nb_g))
-    g_pb_m = np.empty((2, nb_g))
-    g_pb_kap = np.empty((2, nb_g))
-    g_c_fs = np.empty((2, nb_g))
-    g_cfs = np.empty((2, nc_g))
-    wrow = np.zeros((widx.shape[0], 3))
-    damp = np.zeros(nthr)
-    all_clumps = np.arange(cx.shape[0])      # the one-thread step's clump kernels run on every clump
+    g = Copies(np.empty((2, ng, 2)), np.empty((2, ng, 2)), np.empty((2, ng)), np.empty((2, nb_g), st.pb_ok.dtype),
+               np.empty((2, nb_g), st.cb_ok.dtype), np.empty((2, nb_g)), np.empty((2, nb_g)), np.empty((2, nb_g)),
+               np.empty((2, nb_g)), np.empty((2, nc_g)))
+    all_clumps = np.arange(cl.cx.shape[0])      # the one-thread step's clump kernels run on every clump
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
     if par:
         acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
     else:
         acc[0] += kick_drift_ser(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
     if has_clumps:
-        acc[0] += kick_clumps(cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-        drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+        acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
+        drift_clumps(cl, x, v, w, dt)
     if par:
-        take_copies(0, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, cfs,
-                    gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs)
+        take_copies(0, thr, p, st, con, g)
     for s in range(nsteps):
         for wl in range(nw):
-            wgeo[wl, 0] += dt * wvel[wl, 0]
-            wgeo[wl, 1] += dt * wvel[wl, 1]
+            wgeo[wl, G_X] += dt * wvel[wl, 0]
+            wgeo[wl, G_Y] += dt * wvel[wl, 1]
             wold[wl, 0] = wforce[wl, 0]
             wold[wl, 1] = wforce[wl, 1]
         # the Verlet-list check on this step's positions (the forces do not move them)
         last = s == nsteps - 1
         if not last and (s & 15) == 15:
-            for p in range(n):
-                d2 = (x[p, 0] - x_ref[p, 0]) ** 2 + (x[p, 1] - x_ref[p, 1]) ** 2
+            for q in range(n):
+                d2 = (x[q, 0] - x_ref[q, 0]) ** 2 + (x[q, 1] - x_ref[q, 1]) ** 2
                 if not (d2 <= lim2):
                     last = True
                     break
         if par:
             # forces, walls and the particles' kick in one parallel region (dem.owned)
             rb = s & 1
-            owned_step_par(nthr, last, tp, dt, alpha, half_dt, step0 + s,
-                           x, v, w, r, inv_m, inv_i, active, pfam,
-                           bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
-                           bft, brk_step, brk_mode, brk_xy, released,
-                           bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
-                           wtype, wgeo, wkn, wptr, widx, wrow,
-                           f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                           gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs, rb, pends, pe_ptr,
-                           damp, cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx,
-                           sg_ptr, sg_lo, sg_hi, sg_run)
-            wall_reactions(wtype, wptr, wrow, wforce)
+            owned_step_par(nthr, last, dt, alpha, half_dt, step0 + s, rb, p, bonds, st, con, walls, cl, thr, table,
+                           g, wk)
+            wall_reactions(walls.wtype, walls.wptr, wk.wrow, wforce)
             if has_clumps:
                 # the clumps with members on two threads (the others were kicked in the region)
-                rest = kc_idx[kc_ptr[nthr]:]
+                rest = thr.kc_idx[thr.kc_ptr[nthr]:]
                 if last:
-                    acc[0] += kick_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                    place_clump_members_in(rest, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+                    acc[0] += kick_clumps_in(rest, cl, x, f, tq, alpha, half_dt)
+                    place_clump_members_in(rest, cl, x, v, w)
                 else:
-                    d1, d2 = kick2_clumps_in(rest, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
+                    d1, d2 = kick2_clumps_in(rest, cl, x, f, tq, alpha, half_dt)
                     acc[0] += d1
                     acc[0] += d2
-                    drift_clumps_in(rest, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+                    drift_clumps_in(rest, cl, x, v, w, dt)
                 # their members moved after the threads took their copies: copy them again
                 for q in range(rest.shape[0]):
                     c = rest[q]
-                    copy_particles(cmem[cptr_c[c]:cptr_c[c + 1]], 1 - rb, x, v, w, gx, gv, gw)
+                    copy_particles(cl.mem[cl.ptr[c]:cl.ptr[c + 1]], 1 - rb, p, g)
             d = 0.0
             for t in range(nthr):
-                d += damp[t]
+                d += wk.damp[t]
             acc[0] += d
         else:
             # one thread: the bond pass adds into f, tq as it goes (no gather pass); the same sums
-            # in the same order as gather_all (dem.bonds._bond_pass), so the same bits
-            for p in range(n):
-                f[p, 0] = 0.0
-                f[p, 1] = 0.0
-                tq[p] = 0.0
-            bond_pass(x1, v1, w, r, bi, bj, bfam, bk1, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step0 + s,
-                      bft, brk_step, brk_mode, brk_xy, released, True, f1, tq, last)
+            # in the same order as gather (dem.bonds._bond_pass), so the same bits
+            for q in range(n):
+                f[q, 0] = 0.0
+                f[q, 1] = 0.0
+                tq[q] = 0.0
+            bond_pass(wk.x1, wk.v1, w, p.r, wk.f1, tq, bonds, st, table, dt, step0 + s, True, last)
             if has_contacts:
-                contact_pass(x, v, w, r, pfam, ci, cj, cfs, table, dt, cft)
-                add_contact_rows(ci, cj, cft, fc, tc, f, tq)
-            wall_forces(x, r, wtype, wgeo, wkn, wptr, widx, f, wforce)
+                contact_pass(p, con, table, dt, wk.cft)
+                add_contact_rows(con.ci, con.cj, wk.cft, wk.fc, wk.tc, f, tq)
+            wall_forces(x, p.r, walls.wtype, wgeo, walls.wkn, walls.wptr, walls.widx, f, wforce)
             if last:
                 # second half kick only: the state is left on-step (x_n, v_n)
                 acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
             else:
                 # second half kick of this step, first half kick and drift of the next, in one pass
-                kick_drift_flat(v1, x1, f1, inv_m2, active2, alpha, half_dt, dt, eb2)
-                kick_drift_flat(w, th, tq, inv_i, active, alpha, half_dt, dt, eb1)
-                acc[0] += (sum4(eb2) + sum4(eb1)) * half_dt
+                kick_drift_flat(wk.v1, wk.x1, wk.f1, wk.inv_m2, wk.active2, alpha, half_dt, dt, wk.eb2)
+                kick_drift_flat(w, th, tq, inv_i, active, alpha, half_dt, dt, wk.eb1)
+                acc[0] += (sum4(wk.eb2) + sum4(wk.eb1)) * half_dt
         for wl in range(nw):
             wsum[wl, 0] += wforce[wl, 0]
             wsum[wl, 1] += wforce[wl, 1]
@@ -357,23 +342,21 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr,
                              + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
         if has_clumps and not par:
             if last:
-                acc[0] += kick_clumps_in(all_clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha,
-                                         half_dt)
-                place_clump_members_in(all_clumps, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+                acc[0] += kick_clumps_in(all_clumps, cl, x, f, tq, alpha, half_dt)
+                place_clump_members_in(all_clumps, cl, x, v, w)
             else:
-                d1, d2 = kick2_clumps_in(all_clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha,
-                                         half_dt)
+                d1, d2 = kick2_clumps_in(all_clumps, cl, x, f, tq, alpha, half_dt)
                 acc[0] += d1
                 acc[0] += d2
-                drift_clumps_in(all_clumps, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+                drift_clumps_in(all_clumps, cl, x, v, w, dt)
         if last:
             return s + 1
     return nsteps
 
 
 @njit(cache=True)
-def drift_clumps(cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt):
-    drift_clumps_in(np.arange(cx.shape[0]), cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
+def drift_clumps(cl, x, v, w, dt):
+    drift_clumps_in(np.arange(cl.cx.shape[0]), cl, x, v, w, dt)
 
 
 @njit(cache=True)

@@ -106,13 +106,16 @@ def kick_range(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt, lo, hi):
 
 
 @njit(cache=True)
-def kick_clumps_n(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt, nkicks):
-    """``nkicks`` (1 or 2) half kicks in a row of the clumps ``clumps`` (indices): the members' forces
-    and torques summed about the clump centre once, each kick damped as one body. Two kicks in a
-    row are the second half kick of a step and the first of the next, on the same forces: a kick
-    moves no particle, so the second's sums are the first's, and the clumps' velocities get the same
-    operations in the same order as two calls (the same bits). Returns the damping work of the first
-    and of the second kick (J per m; 0 for the second when nkicks is 1)."""
+def kick_clumps_n(clumps, cl, x, f, tq, alpha, half_dt, nkicks):
+    """``nkicks`` (1 or 2) half kicks in a row of the clumps ``clumps`` (indices into ``cl``, a
+    dem.bundles.Clumps): the members' forces and torques summed about the clump centre once, each kick damped
+    as one body. Two kicks in a row are the second half kick of a step and the first of the next, on the same
+    forces: a kick moves no particle, so the second's sums are the first's, and the clumps' velocities get the
+    same operations in the same order as two calls (the same bits). Returns the damping work of the first and
+    of the second kick (J per m; 0 for the second when nkicks is 1)."""
+    cx = cl.cx
+    cv = cl.cv
+    cw = cl.cw
     damp1 = 0.0
     damp2 = 0.0
     for q in range(clumps.shape[0]):
@@ -120,8 +123,8 @@ def kick_clumps_n(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, al
         fx = 0.0
         fy = 0.0
         t = 0.0
-        for k in range(cptr[c], cptr[c + 1]):
-            p = cmem[k]
+        for k in range(cl.ptr[c], cl.ptr[c + 1]):
+            p = cl.mem[k]
             fx += f[p, 0]
             fy += f[p, 1]
             t += tq[p] + (x[p, 0] - cx[c, 0]) * f[p, 1] - (x[p, 1] - cx[c, 1]) * f[p, 0]
@@ -134,33 +137,38 @@ def kick_clumps_n(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, al
                 damp1 += e
             else:
                 damp2 += e
-            cv[c, 0] += half_dt * fdx * c_inv_m[c]
-            cv[c, 1] += half_dt * fdy * c_inv_m[c]
-            cw[c] += half_dt * md * c_inv_i[c]
+            cv[c, 0] += half_dt * fdx * cl.inv_m[c]
+            cv[c, 1] += half_dt * fdy * cl.inv_m[c]
+            cw[c] += half_dt * md * cl.inv_i[c]
     return damp1, damp2
 
 
 @njit(cache=True)
-def kick_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
+def kick_clumps_in(clumps, cl, x, f, tq, alpha, half_dt):
     """Half kick of the clumps ``clumps`` (:func:`kick_clumps_n`, one kick); returns the work done by damping."""
-    return kick_clumps_n(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt, 1)[0]
+    return kick_clumps_n(clumps, cl, x, f, tq, alpha, half_dt, 1)[0]
 
 
 @njit(cache=True)
-def kick2_clumps_in(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt):
+def kick2_clumps_in(clumps, cl, x, f, tq, alpha, half_dt):
     """Two half kicks in a row (:func:`kick_clumps_n`); returns the two damping works."""
-    return kick_clumps_n(clumps, cx, cv, cw, c_inv_m, c_inv_i, cptr, cmem, x, f, tq, alpha, half_dt, 2)
+    return kick_clumps_n(clumps, cl, x, f, tq, alpha, half_dt, 2)
 
 
 @njit(cache=True)
-def place_clump_members_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w):
-    """Members of the clumps ``clumps`` follow their clump: x = X + R(theta) r0, v = V + w x (x - X)."""
+def place_clump_members_in(clumps, cl, x, v, w):
+    """Members of the clumps ``clumps`` (indices into ``cl``, a dem.bundles.Clumps) follow their clump:
+    x = X + R(theta) r0, v = V + w x (x - X)."""
+    cx = cl.cx
+    cv = cl.cv
+    cw = cl.cw
+    crel = cl.rel
     for q in range(clumps.shape[0]):
         c = clumps[q]
-        cs = math.cos(cth[c])
-        sn = math.sin(cth[c])
-        for k in range(cptr[c], cptr[c + 1]):
-            p = cmem[k]
+        cs = math.cos(cl.cth[c])
+        sn = math.sin(cl.cth[c])
+        for k in range(cl.ptr[c], cl.ptr[c + 1]):
+            p = cl.mem[k]
             rx = cs * crel[k, 0] - sn * crel[k, 1]
             ry = sn * crel[k, 0] + cs * crel[k, 1]
             x[p, 0] = cx[c, 0] + rx
@@ -171,14 +179,14 @@ def place_clump_members_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w):
 
 
 @njit(cache=True)
-def drift_clumps_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w, dt):
+def drift_clumps_in(clumps, cl, x, v, w, dt):
     """Drift of the clumps ``clumps`` and their members."""
     for q in range(clumps.shape[0]):
         c = clumps[q]
-        cx[c, 0] += dt * cv[c, 0]
-        cx[c, 1] += dt * cv[c, 1]
-        cth[c] += dt * cw[c]
-    place_clump_members_in(clumps, cx, cv, cth, cw, cptr, cmem, crel, x, v, w)
+        cl.cx[c, 0] += dt * cl.cv[c, 0]
+        cl.cx[c, 1] += dt * cl.cv[c, 1]
+        cl.cth[c] += dt * cl.cw[c]
+    place_clump_members_in(clumps, cl, x, v, w)
 
 
 @njit(cache=True)

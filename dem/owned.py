@@ -37,7 +37,8 @@ import numpy as np
 from numba import njit, prange
 
 from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBGF, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN,
-                    K_KNB, bond_law, bond_pass, pair_kinematics, twin)
+                    K_KNB, bond_law, bond_pass, pair_kinematics, store_bond, store_row)
+from .bundles import W_FX, W_FY, W_TOUCH, bond_slice
 from .contacts import contact_law, pair_family, wall_overlap
 from .kick import (add_clear_flat, drift_clumps_in, kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
                    place_clump_members_in, sum4, zero_flat)
@@ -138,80 +139,68 @@ def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
 
 
 @njit(cache=True, error_model="numpy")     # as dem.bonds.bond_pass: a zero distance ends in the engine's check
-def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs,
-                  table, bft, brk_step, brk_mode, brk_xy, released, bl_idx, bl_flag, f, tq,
-                  gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs):
-    """The thread's bond entries e0:e1 (:func:`pair_lists`' flags), on flat views of x, v, f (2n) and
-    bk (3 nb) as dem.bonds._bond_pass: each bond's law (dem.bonds.bond_law), from the copies (buffer
-    rb) for a crossing bond, its state, row and break record written when the entry writes (and,
-    for a crossing bond, its next copy; the row only if ``rows``, on a chunk's last step, as
-    dem.bonds._bond_pass), its force added into the own ends."""
+def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, f, tq, bonds, st, table, bl_idx, bl_flag, g):
+    """The thread's bond entries e0:e1 (:func:`pair_lists`' flags), on flat views of x, v, f (2n) as
+    dem.bonds._bond_pass: each bond's law (dem.bonds.bond_law), read from the copies ``g`` (buffer rb, a
+    dem.bundles.Copies) for a crossing bond; when the entry writes, its state written back
+    (dem.bonds.store_bond), its row (only if ``rows``, on a chunk's last step, as dem.bonds._bond_pass) and,
+    for a crossing bond, its next copy; its force added into the own ends."""
+    bi = bonds.bi
+    bj = bonds.bj
+    bk = bonds.bk
     for e in range(e0, e1):
         b = bl_idx[e]
         fl = bl_flag[e]
         i = bi[b]
         j = bj[b]
-        fm = bfam[b]
+        fm = bonds.bfam[b]
         if fl & CROSSING:
-            pb = g_pb_ok[rb, b] == 1
-            bonded = g_cb_ok[rb, b] == 1
-            d, nx, ny, dus, dth = pair_kinematics(gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0],
-                                                  gv[rb, i, 1], gv[rb, j, 0], gv[rb, j, 1], gw[rb, i], gw[rb, j],
-                                                  r[i], r[j], dt)
-            (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB],
-                table[fm, C_KNKS],
-                table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], pb, bonded, g_c_fs[rb, b], g_pb_fs[rb, b],
-                g_pb_m[rb, b], g_pb_kap[rb, b])
-            xa = gx[rb, i, 0]
-            ya = gx[rb, i, 1]
+            xa = g.x[rb, i, 0]
+            ya = g.x[rb, i, 1]
+            xb = g.x[rb, j, 0]
+            yb = g.x[rb, j, 1]
+            vxa = g.v[rb, i, 0]
+            vya = g.v[rb, i, 1]
+            vxb = g.v[rb, j, 0]
+            vyb = g.v[rb, j, 1]
+            wa = g.w[rb, i]
+            wb = g.w[rb, j]
+            pb = g.pb_ok[rb, b] == 1
+            bonded = g.cb_ok[rb, b] == 1
+            cfs0 = g.c_fs[rb, b]
+            pbfs0 = g.pb_fs[rb, b]
+            pbm0 = g.pb_m[rb, b]
+            kap0 = g.pb_kap[rb, b]
         else:
-            pb = pb_ok[b] == 1
-            bonded = cb_ok[b] == 1
-            d, nx, ny, dus, dth = pair_kinematics(x[2 * i], x[2 * i + 1], x[2 * j], x[2 * j + 1], v[2 * i],
-                                                  v[2 * i + 1], v[2 * j], v[2 * j + 1], w[i], w[j], r[i], r[j], dt)
-            (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-                d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB],
-                table[fm, C_KNKS],
-                table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-                table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], pb, bonded, c_fs[b], pb_fs[b], pb_m[b],
-                pb_kap[b])
             xa = x[2 * i]
             ya = x[2 * i + 1]
+            xb = x[2 * j]
+            yb = x[2 * j + 1]
+            vxa = v[2 * i]
+            vya = v[2 * i + 1]
+            vxb = v[2 * j]
+            vyb = v[2 * j + 1]
+            wa = w[i]
+            wb = w[j]
+            pb = st.pb_ok[b] == 1
+            bonded = st.cb_ok[b] == 1
+            cfs0 = st.c_fs[b]
+            pbfs0 = st.pb_fs[b]
+            pbm0 = st.pb_m[b]
+            kap0 = st.pb_kap[b]
+        d, nx, ny, dus, dth = pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, r[i], r[j], dt)
+        (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
+            d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
+            table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
+            table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], pb, bonded, cfs0, pbfs0, pbm0, kap0)
         if fl & WRITE:
-            # dem.bonds.store_bond's writes, in its order (written out: see dem.bonds._bond_pass)
-            c_fs[b] = cfs_n
-            if pb:
-                pb_fs[b] = pbfs
-                pb_m[b] = pbm
-                pb_kap[b] = kap
-            if bonded and not cb_n:
-                cb_ok[b] = 0
-                released[b] += rel_cb
-            if rel_pb != 0.0:
-                released[b] += rel_pb
-            if pb and not pb_n:
-                pb_ok[b] = 0
-            if broke:
-                brk_step[b] = step
-                brk_mode[b] = mode
-                brk_xy[b, 0] = xa + nx * r[i]
-                brk_xy[b, 1] = ya + ny * r[i]
+            store_bond(st, b, cfs_n, pb, bonded, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
+                       xa, ya, r[i], nx, ny)
             if rows:
-                bft[b, 0] = fx
-                bft[b, 1] = fy
-                bft[b, 2] = ta
-                bft[b, 3] = tb
+                store_row(bonds.bft, b, fx, fy, ta, tb)
             if fl & CROSSING:
                 # the next step's copy of the crossing bond's state
-                wb = 1 - rb
-                g_pb_ok[wb, b] = pb_ok[b]
-                g_cb_ok[wb, b] = cb_ok[b]
-                g_pb_fs[wb, b] = pb_fs[b]
-                g_pb_m[wb, b] = pb_m[b]
-                g_pb_kap[wb, b] = pb_kap[b]
-                g_c_fs[wb, b] = c_fs[b]
+                copy_bond(b, 1 - rb, st, g)
         if fl & ADD_I:
             f[2 * i] -= fx
             f[2 * i + 1] -= fy
@@ -222,152 +211,174 @@ def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, bi, bj, bfam, bk, pb_o
             tq[j] += tb
 
 
-def _owned_step(nthr, last, tp, dt, alpha, half_dt, step,
-                x, v, w, r, inv_m, inv_i, active, pfam,
-                bi, bj, bfam, bk, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
-                bft, brk_step, brk_mode, brk_xy, released,
-                bl_ptr, bl_idx, bl_flag, ci, cj, cfs, cl_ptr, cl_idx, cl_flag,
-                wtype, wgeo, wkn, wptr, widx, wrow,
-                f, tq, fc, tc, th, v1, x1, f1, inv_m2, active2, eb2, eb1,
-                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs, rb, pends, pe_ptr, damp,
-                cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel, kc_ptr, kc_idx, sg_ptr, sg_lo, sg_hi, sg_run):
-    """One step's forces and kick, thread t on its particles [tp[t], tp[t+1]) (module docstring).
+def _owned_step(nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con, walls, cl, thr, table, g, wk):
+    """One step's forces and kick, thread t on its particles [thr.tp[t], thr.tp[t+1]) (module docstring).
 
-    ``last``: the second half kick only (the state is left on-step); otherwise the second half kick
-    of this step, the first of the next and the drift. damp[t] = thread t's damping work. wrow[k] =
-    (F_x, F_y, touching) of wall candidate k on its particle (the walls' reactions are summed from
-    it after the region, in candidate order). The g_* arrays are the copies of the crossing pairs'
-    ends and states (:func:`take_copies`): this step reads buffer rb and writes buffer 1 - rb (the
-    writer of a crossing pair its new state, each thread its particles pends[pe_ptr[t]:pe_ptr[t+1]]).
-    The clumps kc_idx[kc_ptr[t]:kc_ptr[t+1]], whose members thread t owns, are kicked (and drifted)
-    by it after its particles. Thread t's bonds are its segments sg_ptr[t]:sg_ptr[t+1]
+    p, bonds, st, con, walls, cl, thr, g, wk: the dem.bundles Particles, Bonds, BondState, Contacts, Walls,
+    Clumps, ThreadLists, Copies and Work. ``last``: the second half kick only (the state is left on-step);
+    otherwise the second half kick of this step, the first of the next and the drift. wk.damp[t] = thread t's
+    damping work. wk.wrow[k] = (F_x, F_y, touching) of wall candidate k on its particle (the walls' reactions
+    are summed from it after the region, in candidate order). This step reads the copies ``g`` of the crossing
+    pairs' ends and states (:func:`take_copies`) from buffer rb and writes buffer 1 - rb (the writer of a
+    crossing pair its new state, each thread its particles thr.pends[thr.pe_ptr[t]:thr.pe_ptr[t+1]]). The
+    clumps thr.kc_idx[thr.kc_ptr[t]:thr.kc_ptr[t+1]], whose members thread t owns, are kicked (and drifted)
+    by it after its particles. Thread t's bonds are its segments thr.sg_ptr[t]:thr.sg_ptr[t+1]
     (:func:`bond_runs`)."""
     for t in prange(nthr):
-        plo = tp[t]
-        phi = tp[t + 1]
-        # on flat views (f1 is f's): vectorised
-        zero_flat(f1[2 * plo:2 * phi])
-        zero_flat(tq[plo:phi])
-        # bonds, in increasing order, added into the own ends as they go: runs of inner bonds by the
-        # one-thread pass on slices, the entries between them (crossing bonds among them) here
-        for sg in range(sg_ptr[t], sg_ptr[t + 1]):
-            if sg_run[sg]:
-                b0 = np.int64(bl_idx[sg_lo[sg]])
-                b1 = np.int64(bl_idx[sg_hi[sg] - 1]) + 1
-                bond_pass(x1, v1, w, r, bi[b0:b1], bj[b0:b1], bfam[b0:b1], bk.reshape(bk.size)[3 * b0:3 * b1],
-                          pb_ok[b0:b1], cb_ok[b0:b1], pb_fs[b0:b1], pb_m[b0:b1], pb_kap[b0:b1], c_fs[b0:b1], table,
-                          dt, step,
-                          bft[b0:b1], brk_step[b0:b1], brk_mode[b0:b1], brk_xy[b0:b1], released[b0:b1], True, f1, tq,
-                          last)
-                continue
-            _bond_entries(sg_lo[sg], sg_hi[sg], rb, last, step, dt, x1, v1, w, r, bi, bj, bfam, bk.reshape(bk.size),
-                          pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, bft, brk_step, brk_mode, brk_xy, released,
-                          bl_idx, bl_flag, f1, tq,
-                          gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs)
-        # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)
-        for e in range(cl_ptr[t], cl_ptr[t + 1]):
-            k = cl_idx[e]
-            fl = cl_flag[e]
-            i = ci[k]
-            j = cj[k]
-            fm = pair_family(pfam[i], pfam[j])
-            if fl & CROSSING:
-                fx, fy, ta, tb, fs = contact_law(gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1], gv[rb, i, 0],
-                                                 gv[rb, i, 1], gv[rb, j, 0], gv[rb, j, 1], gw[rb, i], gw[rb, j],
-                                                 r[i], r[j], dt, table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU],
-                                                 g_cfs[rb, k])
-            else:
-                fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
-                                                 v[j, 0], v[j, 1], w[i], w[j], r[i], r[j], dt,
-                                                 table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU], cfs[k])
-            if fl & WRITE:
-                cfs[k] = fs
-                if fl & CROSSING:
-                    g_cfs[1 - rb, k] = fs
-            if fl & ADD_I:
-                fc[i, 0] -= fx
-                fc[i, 1] -= fy
-                tc[i] += ta
-            if fl & ADD_J:
-                fc[j, 0] += fx
-                fc[j, 1] += fy
-                tc[j] += tb
-        if cl_ptr[nthr] > 0:
-            # f, tq += the contacts' sums, which are zeroed for the next step (dem.kick.add_and_clear)
-            add_clear_flat(f1[2 * plo:2 * phi], fc.reshape(fc.size)[2 * plo:2 * phi])
-            add_clear_flat(tq[plo:phi], tc[plo:phi])
-        # walls (dem.contacts.wall_forces on the own particles, in the same order)
-        for wl in range(wtype.shape[0]):
-            for k in range(wptr[wl], wptr[wl + 1]):
-                p = widx[k]
-                if p < plo or p >= phi:
-                    continue
-                ov, nx, ny = wall_overlap(wtype[wl], wgeo[wl], x[p, 0], x[p, 1], r[p])
-                if ov > 0.0:
-                    fn = wkn[wl] * ov
-                    f[p, 0] += fn * nx
-                    f[p, 1] += fn * ny
-                    wrow[k, 0] = fn * nx
-                    wrow[k, 1] = fn * ny
-                    wrow[k, 2] = 1.0
-                else:
-                    wrow[k, 2] = 0.0
-        # the kick of the own particles
-        if last:
-            damp[t] = kick_range(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt, plo, phi)
+        _thread_step(t, nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con, walls, cl, thr, table, g, wk)
+
+
+#: the threads' step: one parallel region (the only loop of :func:`_owned_step`)
+owned_step_par = njit(cache=True, parallel=True)(_owned_step)
+
+
+@njit(cache=True)
+def _thread_step(t, nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con, walls, cl, thr, table, g, wk):
+    """Thread t's part of :func:`_owned_step`. A function of its own, not the body of the prange loop: numba
+    (0.68) drops a store made in a parfor body into an array that it reached through a bundle's field
+    (tests/dem/test_kernels_equivalence.py fails on two threads)."""
+    x = p.x
+    v = p.v
+    w = p.w
+    r = p.r
+    f = p.f
+    tq = p.tq
+    x1 = wk.x1
+    v1 = wk.v1
+    f1 = wk.f1
+    fc = wk.fc
+    tc = wk.tc
+    wrow = wk.wrow
+    damp = wk.damp
+    cfs = con.cfs
+    g_cfs = g.cfs
+    plo = thr.tp[t]
+    phi = thr.tp[t + 1]
+    # on flat views (f1 is f's): vectorised
+    zero_flat(f1[2 * plo:2 * phi])
+    zero_flat(tq[plo:phi])
+    # bonds, in increasing order, added into the own ends as they go: runs of inner bonds by the
+    # one-thread pass on slices, the entries between them (crossing bonds among them) here
+    for sg in range(thr.sg_ptr[t], thr.sg_ptr[t + 1]):
+        if thr.sg_run[sg]:
+            b0 = np.int64(thr.bl_idx[thr.sg_lo[sg]])
+            b1 = np.int64(thr.bl_idx[thr.sg_hi[sg] - 1]) + 1
+            run, run_st = bond_slice(bonds, st, b0, b1)
+            bond_pass(x1, v1, w, r, f1, tq, run, run_st, table, dt, step, True, last)
+            continue
+        _bond_entries(thr.sg_lo[sg], thr.sg_hi[sg], rb, last, step, dt, x1, v1, w, r, f1, tq, bonds, st, table,
+                      thr.bl_idx, thr.bl_flag, g)
+    # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)
+    for e in range(thr.cl_ptr[t], thr.cl_ptr[t + 1]):
+        k = thr.cl_idx[e]
+        fl = thr.cl_flag[e]
+        i = con.ci[k]
+        j = con.cj[k]
+        fm = pair_family(p.pfam[i], p.pfam[j])
+        if fl & CROSSING:
+            fx, fy, ta, tb, fs = contact_law(g.x[rb, i, 0], g.x[rb, i, 1], g.x[rb, j, 0], g.x[rb, j, 1],
+                                             g.v[rb, i, 0], g.v[rb, i, 1], g.v[rb, j, 0], g.v[rb, j, 1],
+                                             g.w[rb, i], g.w[rb, j], r[i], r[j], dt, table[fm, C_EC],
+                                             table[fm, C_KNKS], table[fm, C_MU], g_cfs[rb, k])
         else:
-            kick_drift_flat(v1[2 * plo:2 * phi], x1[2 * plo:2 * phi], f1[2 * plo:2 * phi], inv_m2[2 * plo:2 * phi],
-                            active2[2 * plo:2 * phi], alpha, half_dt, dt, eb2[2 * plo:2 * phi])
-            kick_drift_flat(w[plo:phi], th[plo:phi], tq[plo:phi], inv_i[plo:phi], active[plo:phi], alpha, half_dt,
-                            dt, eb1[plo:phi])
-            damp[t] = (sum4(eb2[2 * plo:2 * phi]) + sum4(eb1[plo:phi])) * half_dt
-        # the clumps of the own particles (their members are not kicked above: not free)
-        if kc_ptr[t + 1] > kc_ptr[t]:
-            own = kc_idx[kc_ptr[t]:kc_ptr[t + 1]]
-            if last:
-                damp[t] += kick_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                place_clump_members_in(own, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w)
+            fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
+                                             v[j, 0], v[j, 1], w[i], w[j], r[i], r[j], dt,
+                                             table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU], cfs[k])
+        if fl & WRITE:
+            cfs[k] = fs
+            if fl & CROSSING:
+                g_cfs[1 - rb, k] = fs
+        if fl & ADD_I:
+            fc[i, 0] -= fx
+            fc[i, 1] -= fy
+            tc[i] += ta
+        if fl & ADD_J:
+            fc[j, 0] += fx
+            fc[j, 1] += fy
+            tc[j] += tb
+    if thr.cl_ptr[nthr] > 0:
+        # f, tq += the contacts' sums, which are zeroed for the next step (dem.kick.add_and_clear)
+        add_clear_flat(f1[2 * plo:2 * phi], fc.reshape(fc.size)[2 * plo:2 * phi])
+        add_clear_flat(tq[plo:phi], tc[plo:phi])
+    # walls (dem.contacts.wall_forces on the own particles, in the same order)
+    for wl in range(walls.wtype.shape[0]):
+        for k in range(walls.wptr[wl], walls.wptr[wl + 1]):
+            q = walls.widx[k]
+            if q < plo or q >= phi:
+                continue
+            ov, nx, ny = wall_overlap(walls.wtype[wl], walls.wgeo[wl], x[q, 0], x[q, 1], r[q])
+            if ov > 0.0:
+                fn = walls.wkn[wl] * ov
+                f[q, 0] += fn * nx
+                f[q, 1] += fn * ny
+                wrow[k, W_FX] = fn * nx
+                wrow[k, W_FY] = fn * ny
+                wrow[k, W_TOUCH] = 1.0
             else:
-                d1, d2 = kick2_clumps_in(own, cx, cv, cw, c_inv_m, c_inv_i, cptr_c, cmem, x, f, tq, alpha, half_dt)
-                damp[t] += d1
-                damp[t] += d2
-                drift_clumps_in(own, cx, cv, cth, cw, cptr_c, cmem, crel, x, v, w, dt)
-        # the next step's copies of the own particles at crossing pairs
-        copy_particles(pends[pe_ptr[t]:pe_ptr[t + 1]], 1 - rb, x, v, w, gx, gv, gw)
+                wrow[k, W_TOUCH] = 0.0
+    # the kick of the own particles
+    if last:
+        damp[t] = kick_range(v, w, f, tq, p.inv_m, p.inv_i, p.active, alpha, half_dt, plo, phi)
+    else:
+        kick_drift_flat(v1[2 * plo:2 * phi], x1[2 * plo:2 * phi], f1[2 * plo:2 * phi],
+                        wk.inv_m2[2 * plo:2 * phi], wk.active2[2 * plo:2 * phi], alpha, half_dt, dt,
+                        wk.eb2[2 * plo:2 * phi])
+        kick_drift_flat(w[plo:phi], p.th[plo:phi], tq[plo:phi], p.inv_i[plo:phi], p.active[plo:phi], alpha,
+                        half_dt, dt, wk.eb1[plo:phi])
+        damp[t] = (sum4(wk.eb2[2 * plo:2 * phi]) + sum4(wk.eb1[plo:phi])) * half_dt
+    # the clumps of the own particles (their members are not kicked above: not free)
+    if thr.kc_ptr[t + 1] > thr.kc_ptr[t]:
+        own = thr.kc_idx[thr.kc_ptr[t]:thr.kc_ptr[t + 1]]
+        if last:
+            damp[t] += kick_clumps_in(own, cl, x, f, tq, alpha, half_dt)
+            place_clump_members_in(own, cl, x, v, w)
+        else:
+            d1, d2 = kick2_clumps_in(own, cl, x, f, tq, alpha, half_dt)
+            damp[t] += d1
+            damp[t] += d2
+            drift_clumps_in(own, cl, x, v, w, dt)
+    # the next step's copies of the own particles at crossing pairs
+    copy_particles(thr.pends[thr.pe_ptr[t]:thr.pe_ptr[t + 1]], 1 - rb, p, g)
 
 
 @njit(cache=True)
-def copy_particles(parts, buf, x, v, w, gx, gv, gw):
-    """gx[buf, p], gv[buf, p], gw[buf, p] = the positions, velocities and spins of the particles ``parts``."""
-    for q in range(parts.shape[0]):
-        p = parts[q]
-        gx[buf, p, 0] = x[p, 0]
-        gx[buf, p, 1] = x[p, 1]
-        gv[buf, p, 0] = v[p, 0]
-        gv[buf, p, 1] = v[p, 1]
-        gw[buf, p] = w[p]
+def copy_particles(parts, buf, p, g):
+    """g.x[buf, q], g.v[buf, q], g.w[buf, q] = the positions, velocities and spins of the particles q in
+    ``parts`` (p: dem.bundles.Particles, g: dem.bundles.Copies)."""
+    for k in range(parts.shape[0]):
+        q = parts[k]
+        g.x[buf, q, 0] = p.x[q, 0]
+        g.x[buf, q, 1] = p.x[q, 1]
+        g.v[buf, q, 0] = p.v[q, 0]
+        g.v[buf, q, 1] = p.v[q, 1]
+        g.w[buf, q] = p.w[q]
+
+
+@njit(cache=True, inline="always")
+def copy_bond(b, buf, st, g):
+    """Buffer ``buf`` of bond b's copy = its state (st: dem.bundles.BondState, g: dem.bundles.Copies)."""
+    g.pb_ok[buf, b] = st.pb_ok[b]
+    g.cb_ok[buf, b] = st.cb_ok[b]
+    g.pb_fs[buf, b] = st.pb_fs[b]
+    g.pb_m[buf, b] = st.pb_m[b]
+    g.pb_kap[buf, b] = st.pb_kap[b]
+    g.c_fs[buf, b] = st.c_fs[b]
 
 
 @njit(cache=True)
-def take_copies(buf, pends, bcross, ccross, x, v, w, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, cfs,
-                gx, gv, gw, g_pb_ok, g_cb_ok, g_pb_fs, g_pb_m, g_pb_kap, g_c_fs, g_cfs):
-    """Buffer ``buf`` of the copies the crossing pairs are read from (:func:`_owned_step`): their ends'
-    positions, velocities and spins, the bonds' and the contacts' states (full-size arrays, these
-    entries only). Taken once at the start of a chunk; within it each step's region writes the next
-    step's buffer (the threads their own particles and the crossing pairs they write), so no thread
-    reads what another writes in the same region and no serial pass moves the copies between cores."""
-    copy_particles(pends, buf, x, v, w, gx, gv, gw)
-    for q in range(bcross.shape[0]):
-        b = bcross[q]
-        g_pb_ok[buf, b] = pb_ok[b]
-        g_cb_ok[buf, b] = cb_ok[b]
-        g_pb_fs[buf, b] = pb_fs[b]
-        g_pb_m[buf, b] = pb_m[b]
-        g_pb_kap[buf, b] = pb_kap[b]
-        g_c_fs[buf, b] = c_fs[b]
-    for q in range(ccross.shape[0]):
-        k = ccross[q]
-        g_cfs[buf, k] = cfs[k]
+def take_copies(buf, thr, p, st, con, g):
+    """Buffer ``buf`` of the copies ``g`` the crossing pairs are read from (:func:`_owned_step`): their ends'
+    positions, velocities and spins (the particles thr.pends), the bonds' (thr.bcross) and the contacts'
+    (thr.ccross) states (full-size arrays, these entries only). Taken once at the start of a chunk; within it
+    each step's region writes the next step's buffer (the threads their own particles and the crossing pairs
+    they write), so no thread reads what another writes in the same region and no serial pass moves the copies
+    between cores."""
+    copy_particles(thr.pends, buf, p, g)
+    for q in range(thr.bcross.shape[0]):
+        copy_bond(thr.bcross[q], buf, st, g)
+    for q in range(thr.ccross.shape[0]):
+        k = thr.ccross[q]
+        g.cfs[buf, k] = con.cfs[k]
 
 
 @njit(cache=True)
@@ -378,11 +389,9 @@ def wall_reactions(wtype, wptr, wrow, wforce):
         fx = 0.0
         fy = 0.0
         for k in range(wptr[wl], wptr[wl + 1]):
-            if wrow[k, 2] != 0.0:
-                fx -= wrow[k, 0]
-                fy -= wrow[k, 1]
+            if wrow[k, W_TOUCH] != 0.0:
+                fx -= wrow[k, W_FX]
+                fy -= wrow[k, W_FY]
         wforce[wl, 0] = fx
         wforce[wl, 1] = fy
 
-
-owned_step_ser, owned_step_par = twin(_owned_step)
