@@ -394,14 +394,20 @@ def report_md(agr: dict, figs: dict[str, Path], base: Path) -> str:
     if agr["failures"]:
         lines += ["", "Failed runs:", ""] + [f"- {f['solver']} {f['layout']} seed {f['seed']}: {f['error']}"
                                             for f in agr["failures"]]
-    lines += ["", "## The paper's inconsistencies", ""]
+    lines += _md_closing(agr, {k: Path(p).relative_to(base).as_posix() if Path(p).is_relative_to(base) else str(p)
+                               for k, p in figs.items()})
+    return "\n".join(lines) + "\n"
+
+
+def _md_closing(agr: dict, links: dict[str, str]) -> list[str]:
+    """The closing sections of a markdown report: the paper's inconsistencies, then the figures (name -> link)."""
+    lines = ["", "## The paper's inconsistencies", ""]
     for i in agr["paper_inconsistencies"]:
         lines.append(f"- **{i['id']}**: {i['about']}" + "".join(
             f"; reading *{k}* ({r_['says']}): " + " / ".join(r_["where"]) for k, r_ in i["readings"].items()))
     lines += ["", "## Figures", ""]
-    for k, p in figs.items():
-        lines.append(f"![{k}]({Path(p).relative_to(base).as_posix() if Path(p).is_relative_to(base) else p})")
-    return "\n".join(lines) + "\n"
+    lines += [f"![{k}]({link})" for k, link in links.items()]
+    return lines
 
 
 def _inline_md(text: str) -> str:
@@ -533,11 +539,5 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
                   + (f"; crack paths apart (mean distance) median {statistics.median(apart):.2f} mm."
                      if apart else ".")]
     lines += ["", "## Per case, per series, per claim", ""] + _md_tables(agr)
-    lines += ["", "## The paper's inconsistencies", ""]
-    for i in agr["paper_inconsistencies"]:
-        lines.append(f"- **{i['id']}**: {i['about']}" + "".join(
-            f"; reading *{k}* ({r_['says']}): " + " / ".join(r_["where"]) for k, r_ in i["readings"].items()))
-    lines += ["", "## Figures", ""]
-    for k, p in local.items():
-        lines.append(f"![{k}](results/{p.name})")
+    lines += _md_closing(agr, {k: f"results/{p.name}" for k, p in local.items()})
     return atomic_write_text(path, "\n".join(lines) + "\n")

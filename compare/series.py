@@ -237,8 +237,6 @@ def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coa
     ``vtk``: the layouts (case names / specs) whose runs write VTK files, True for all (a coarse FEM bend
     writes about 100 MB of frames; the report renders only the Table 5 case's).
     ``compute=False``: no run at all; what the store lacks comes back with status "missing"."""
-    from dask.distributed import Client, as_completed
-
     from .solvers import solver_api
 
     for s in solvers:
@@ -264,30 +262,19 @@ def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coa
 
         bar = tqdm(total=len(jobs), initial=len(results), desc="compare", unit="run")
     if todo:
-        cluster = None
-        if scheduler is None:
-            from .sweep import local_cluster
+        from .sweep import run_tasks
 
-            cluster = local_cluster(workers or 1, store.root, processes)     # scratch space inside the store
-            client = Client(cluster)
-        else:
-            client = Client(scheduler)
-        try:
-            # in the plan's order, the matrix bars first: a sweep stopped early leaves whole cases and sigma0
-            order = todo
-            futures = [client.submit(_task, str(store.root), s, m, "bend", resolution, sd, params.get(s), force,
-                                     vtk is True or m in vtk, pure=False, priority=-k)
-                       for k, (s, m, sd) in enumerate(order)]
-            for fut in as_completed(futures):
-                item = fut.result()
-                results.append(item)
-                if bar is not None:
-                    bar.set_postfix_str(f"{item.solver} {item.member}: {item.status}")
-                    bar.update()
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        def done(item):
+            results.append(item)
+            if bar is not None:
+                bar.set_postfix_str(f"{item.solver} {item.member}: {item.status}")
+                bar.update()
+
+        # in the plan's order, the matrix bars first: a sweep stopped early leaves whole cases and sigma0;
+        # a local cluster's scratch space inside the store
+        run_tasks([(_task, (str(store.root), s, m, "bend", resolution, sd, params.get(s), force,
+                            vtk is True or m in vtk), {}) for s, m, sd in todo],
+                  done, scheduler, workers, store.root, processes)
     if bar is not None:
         bar.close()
     pos = {j: k for k, j in enumerate(jobs)}

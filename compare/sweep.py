@@ -84,8 +84,6 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
     ``processes=False`` runs the local workers as threads; ``run`` replaces
     :func:`compare.runner.run_case` (same signature), for tests of the scheduling.
     """
-    from dask.distributed import Client, as_completed
-
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         # 0 once ran one worker silently and -1 hung in LocalCluster
         raise ValueError(f"workers = {workers!r}: allowed an integer >= 1 (or None: one)")
@@ -116,39 +114,53 @@ def sweep(cases: list[str], solvers: list[str], out_root: str | Path, test: str 
                 if len(per_solver[solver]) > 1:
                     d = d / f"seed-{seed}"
                 jobs.append((solver, case, test, resolution, seed, params.get(solver), d, force))
+    # submit case by case (each case with every solver) so the solvers of one case run side by side
+    # and the slow runs of the last case do not start alone at the end; results come back solver by solver
+    submit_order = sorted(jobs, key=lambda j: (cases.index(j[1]), j[4], solvers.index(j[0])))
+    results = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(submit_order), desc="sweep", unit="run")
+
+    def done(item):
+        results.append(item)
+        if bar is not None:
+            bar.set_postfix_str(f"{item.solver} {item.case}: {item.status}")
+            bar.update()
+
+    run_tasks([(_task, job, {"run": run}) for job in submit_order], done, scheduler, workers, out_root, processes)
+    if bar is not None:
+        bar.close()
+    order = {(j[0], j[1], j[4]): k for k, j in enumerate(jobs)}
+    results.sort(key=lambda it: order[(it.solver, it.case, it.seed)])
+    return results
+
+
+def run_tasks(calls: list, on_result, scheduler: str | None, workers: int | None, scratch: str | Path,
+              processes: bool) -> None:
+    """Run ``calls`` ((function, args, kwargs) each, the first at the highest priority) on dask.distributed:
+    the cluster at ``scheduler``, or a local one of ``workers`` (:func:`local_cluster`, scratch space under
+    ``scratch``); ``on_result(result)`` as each one finishes. The client and a local cluster are closed
+    whatever happens."""
+    from dask.distributed import Client, as_completed
+
     cluster = None
     if scheduler is None:
-        cluster = local_cluster(workers or 1, out_root, processes)
+        cluster = local_cluster(workers or 1, scratch, processes)
         client = Client(cluster)
     else:
         client = Client(scheduler)
     try:
-        # submit case by case (each case with every solver) so the solvers of one case run side by side
-        # and the slow runs of the last case do not start alone at the end; results come back solver by solver
-        submit_order = sorted(jobs, key=lambda j: (cases.index(j[1]), j[4], solvers.index(j[0])))
-        futures = [client.submit(_task, *job, run=run, pure=False, priority=-k)
-                   for k, job in enumerate(submit_order)]
-        results = []
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(futures), desc="sweep", unit="run")
+        futures = [client.submit(fn, *args, pure=False, priority=-k, **kwargs)
+                   for k, (fn, args, kwargs) in enumerate(calls)]
         for fut in as_completed(futures):
-            item = fut.result()
-            results.append(item)
-            if bar is not None:
-                bar.set_postfix_str(f"{item.solver} {item.case}: {item.status}")
-                bar.update()
-        if bar is not None:
-            bar.close()
+            on_result(fut.result())
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-    order = {(j[0], j[1], j[4]): k for k, j in enumerate(jobs)}
-    results.sort(key=lambda it: order[(it.solver, it.case, it.seed)])
-    return results
 
 
 def summary_rows(items: list[SweepItem]) -> list[dict]:
