@@ -15,8 +15,7 @@ stiffness are kept beside the time, so a faster run that changed the numbers sho
 Not a timed test: the machine is shared, so the 1-minute load average before and after each run
 is recorded; a run with another busy process on the other core is not a 2-core measurement. Each
 (resolution, threads) runs ``--repeat`` times (3) and the target is judged on the median: this VM
-has spells 20-40 % slower that last tens of seconds, and a single run may land in one (on
-2026-12-15, 5 of 56 coarse two-thread runs did, at 20.5-24.3 s, the others taking 16.0-19.6 s).
+has spells 20-40 % slower that last tens of seconds, and a single run may land in one.
 """
 
 from __future__ import annotations
@@ -70,7 +69,7 @@ def bench_one(case: str, resolution: str, threads: int, root: str | None = None)
     root = root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     # cwd=root: ``python -c`` puts the working directory first on sys.path, ahead of PYTHONPATH, so
-    # run from another checkout the child would import that checkout's dem (it did until 2026-12-15)
+    # run from another checkout the child would import that checkout's dem
     proc = subprocess.run([sys.executable, "-c", _CHILD, case, resolution], env=env, capture_output=True, text=True,
                           cwd=root)
     if proc.returncode != 0:

@@ -14,13 +14,8 @@ Prints each packing's means, then the means over packings with their standard er
 (dem.levels.packing_standard_error: the packing is the independent draw), the force ratio
 F(280) / F(230) with its standard error (first-order propagation of the two) and a bootstrap 95 %
 interval, against the lab's 67.3 / 70.5 = 0.955. Writes bench/dem_grit_packings.json. Runs go to a run
-cache ($DTRS_CACHE/calibration/dem, as the calibration's), so a rerun resumes.
-
-Measured 2026-12-14 09:40-09:47 UTC with the coarse level of 09:15 (boundary 0.2284 GPa), twelve
-packings: H = 230 um 61.1 +- 4.1 N, H = 280 um 48.0 +- 2.7 N, ratio 0.786 +- 0.069 (bootstrap
-0.669-0.928): the miss is real; docs/validation.md. With the shipped coarse level of 09:59
-(boundary 0.2635 GPa, fitted on these twelve): 70.5 +- 4.7 / 55.4 +- 3.1 N, ratio 0.786 +- 0.068
-(bootstrap 0.670-0.927), 90 s on one core with a warm JIT (bench/dem_grit_packings.json).
+cache ($DTRS_CACHE/calibration/dem, as the calibration's), so a rerun resumes. The measured numbers are in
+bench/dem_grit_packings.json and docs/validation.md.
 """
 
 import argparse

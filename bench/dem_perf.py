@@ -13,9 +13,8 @@ together make 100 %. A second table splits each thread's share by library: its l
 its spinning at the region's barrier, i.e. waiting for the other thread or for the serial part.
 
 A developer's tool, not a target check: it needs the ``perf`` program (linux-perf) and
-permission to sample (``kernel.perf_event_paranoid`` <= 2 for one's own processes). It found
-(2026-12-15, docs/speed.md) the scalar zeroing and contact-sum loops that took 40 % of the
-region's own code. Prints and writes JSON.
+permission to sample (``kernel.perf_event_paranoid`` <= 2 for one's own processes). Prints and
+writes JSON.
 """
 
 from __future__ import annotations

@@ -5,9 +5,8 @@ disc moved by a random 0.1 nm (1e-6 of the coarse mean radius; seed 0 = unpertur
                                    [--timestep pfc|spectral] [--alpha A] [--inertia-scale F]
 
 Prints a row per run and writes bench/dem_rate_chaos.json (rows keyed by velocity and seed; a rerun
-adds to the file). docs/model-dem.md (Loading rate) has the numbers measured with the calibration of
-2026-12-13 23:37 (git show d46f3d2:dem/params/default.json): at 0.5 m/s the peak moved 3.3 %, at
-0.25 m/s 0.2 %, which is why the bend loads at 0.25 m/s.
+adds to the file). docs/model-dem.md (Loading rate) has the numbers, the parameter file they were
+measured with, and why the bend loads at 0.25 m/s.
 """
 
 import argparse

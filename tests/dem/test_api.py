@@ -123,7 +123,7 @@ def test_calibrate_start_from_needs_a_level_of_the_file(tmp_path):
 def test_run_cache_key_hashes_every_module_a_run_computes_with():
     """dem.record's code hash covers every dem module that a run imports, except the ones listed as
     unable to change its numbers: a new kernel module left out of the list would let the run cache
-    serve records of the old code (dem/kick.py and dem/owned.py were, until 2026-12-15)."""
+    serve records of the old code."""
     import subprocess
     import sys
 

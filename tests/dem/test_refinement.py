@@ -47,9 +47,9 @@ def test_each_level_meets_its_fitted_targets(level):
 
 
 def test_stiffness_converges_under_refinement():
-    """Segment (Table 5, seed 0) on pin travel: 6650 / 10013 / 10561 N/mm at the calibration of
-    2026-12-14 (+51 %, then +5.5 %); the matrix bar's midspan gauge (its pin-travel E is fitted at
-    every level, so this is the check of a second reading): 9668 / 9759 / 9782 N/mm."""
+    """From the calibration history: the segment's stiffness (Table 5, seed 0) on pin travel converges
+    (:func:`_converges`), and the matrix bar's midspan gauge (its pin-travel E is fitted at every level, so
+    this is the check of a second reading) spreads less than 2 % over the levels."""
     hist = _history()
     seg = [hist[lvl]["result"]["segment"]["stiffness_pin_travel_n_per_mm"] for lvl in LEVELS]
     last, prev, ok = _converges(seg)

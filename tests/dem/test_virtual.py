@@ -79,11 +79,8 @@ def test_compression_gives_ucs_e_nu():
 
 
 def test_compression_ucs_moves_less_than_2_percent_when_platen_speed_halves():
-    """Matrix block, shipped coarse parameters, the code's platen speed (0.5 m/s) and half of it.
-
-    Measured 2026-12-14 (coarse level of 09:15): UCS 2447.3 / 2440.0 MPa (0.3 %), E 24.786 / 24.784 GPa
-    (coarse level of 03:44: 3103.2 / 3087.5 MPa, 0.5 %); at default 1878.2 / 1879.5 MPa (docs/model-dem.md,
-    Loading rate). The bound is the issue's 2 %."""
+    """Matrix block, shipped coarse parameters, the code's platen speed (0.5 m/s) and half of it. The bound is
+    the issue's 2 %; the measured differences are in docs/model-dem.md (Loading rate)."""
     from dem.virtual.compression import CompressionProtocol
     v = CompressionProtocol().velocity_m_s
     a = run("matrix", test="compression", progress=False, vtk=False)
