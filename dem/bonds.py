@@ -41,7 +41,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .bundles import R_FX, R_FY, R_TA, R_TB, BondState
+from .bundles import ADD_I, ADD_J, CROSSING, R_FX, R_FY, R_TA, R_TB, WRITE, BondState
 from .params import TABLE_COLUMNS
 
 # columns of the family table, by name (dem.params.TABLE_COLUMNS)
@@ -167,8 +167,8 @@ def pb_secant(kap, muf):
 def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
              knks, mu, cbsig, cbtau, lam, pbknks, pbsig, pbtau, pbgf, pb, bonded, cfs0, pbfs0, pbm0, kap0):
     """One bond's step on scalars: the only definition of the bond law (module docstring), which every
-    pass inlines (the reference :func:`bond_update`, the one-thread :func:`_bond_pass`, the threads'
-    entries of dem.owned). Scalars in and out, so a serial loop that inlines it pays no reference counting;
+    pass inlines (the reference :func:`bond_update`, and :func:`_bond_pass`, the bond loop of the one-thread
+    and the threads' steps). Scalars in and out, so a serial loop that inlines it pays no reference counting;
     fewer than 31 of them, or CPython passes them as a tuple (a call with *args), which numba cannot inline.
 
     d, nx, ny, dus, dth: the pair's kinematics (:func:`pair_kinematics`); ra, rb the radii (m);
@@ -302,8 +302,9 @@ def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, table, dt, step, st):
 @njit(cache=True, inline="always")
 def store_bond(st, b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step, xa, ya, ra,
                nx, ny):
-    """Write bond b's new state into ``st`` (dem.bundles.BondState) from :func:`bond_law`'s results: the only
-    write-back, which every pass inlines. pb0, cb0: its parts intact before the step; the break point
+    """Write bond b's new state into ``st`` (dem.bundles.BondState) from :func:`bond_law`'s results: the
+    reference step's write-back (the fast steps write the same, in the same order, in :func:`_bond_pass`'s
+    loop). pb0, cb0: its parts intact before the step; the break point
     (xa + nx ra, ya + ny ra) is on A's surface towards B (xa, ya, ra: A's position and radius, (nx, ny) the
     unit normal from A to B). The released energy is added contact bond first, then parallel bond."""
     st.c_fs[b] = cfs_n
@@ -323,15 +324,6 @@ def store_bond(st, b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb,
         st.brk_mode[b] = mode
         st.brk_xy[b, 0] = xa + nx * ra
         st.brk_xy[b, 1] = ya + ny * ra
-
-
-@njit(cache=True, inline="always")
-def store_row(rows, k, fx, fy, ta, tb):
-    """rows[k] = a pair's force row (columns dem.bundles.R_*: F_x, F_y on the second end, torques on the ends)."""
-    rows[k, R_FX] = fx
-    rows[k, R_FY] = fy
-    rows[k, R_TA] = ta
-    rows[k, R_TB] = tb
 
 
 @njit(cache=True, parallel=True)
@@ -468,52 +460,151 @@ def bond_constants(r, bi, bj, bfam, bd0, table):
 
 
 
-def _bond_pass(x, v, w, r, pf, ptq, bonds, st, table, dt, step, scatter, rows):
-    """All bonds ``bonds`` (dem.bundles.Bonds) by :func:`bond_law`, their state ``st`` written back by
-    :func:`store_bond`, on flat views of the positions, velocities and forces (x, v, pf of length 2n: x[2p],
-    x[2p + 1]) and flat per-bond constants (bonds.bk[3b + K_D0], :func:`bond_constants`): a 2D index
-    multiplies by the run-time row length, a flat one shifts. bonds.bft[b] = the bond's row (columns
-    dem.bundles.R_*), written only if ``rows`` (the steps call it with rows on the last step of a chunk only:
-    nothing reads the rows within a chunk, and the 32-byte store per bond and step is a tenth of the pass's
-    memory traffic).
+def _bond_pass(x, v, w, r, pf, ptq, bonds, st, table, dt, step, rows, ent, g, rb):
+    """The bond loop of both fast steps: bonds by :func:`bond_law`, each one's new state written back (the
+    fast steps' only write-back; the reference step's is :func:`store_bond`, the same writes in the same
+    order), its row stored and its force added into its ends as it goes, in increasing bond order: the same
+    sums, in the same order, as :func:`gather` over the bond CSR (:func:`particle_csr`), so bit-identical,
+    without the gather's second, indirect pass.
 
-    ``scatter`` (the pass runs serial; in parallel it would race) also adds each bond's row into
-    the particles' forces pf and torques ptq (zeroed by the caller) as it goes, in increasing
-    bond order: the same sums, in the same order, as :func:`gather` over the bond CSR
-    (:func:`particle_csr`), so bit-identical, without the gather's second, indirect pass."""
+    ``bonds``, ``st``: dem.bundles.Bonds and BondState. On flat views of the positions, velocities and forces
+    (x, v, pf of length 2n: x[2p], x[2p + 1]) and flat per-bond constants (bonds.bk[3b + K_D0],
+    :func:`bond_constants`): a 2D index multiplies by the run-time row length, a flat one shifts.
+    bonds.bft[b] = the bond's row (columns dem.bundles.R_*), written only if ``rows`` (the steps ask for it on
+    the last step of a chunk only: nothing reads the rows within a chunk, and the 32-byte store per bond and
+    step is a tenth of the pass's memory traffic).
+
+    ``ent`` None: every bond, each added into both ends (the one-thread step, and a run of a thread's inner
+    bonds). Otherwise (e0, e1, idx, flag): a thread's bond entries e0:e1 (dem.owned.pair_lists; flags
+    dem.bundles.ADD_I ...), a crossing bond read from the copies ``g`` (dem.bundles.Copies, buffer rb) and,
+    when the entry writes, its next copy written into buffer 1 - rb. numba compiles the two apart and drops
+    the other's branches (``ent is None`` on an argument), so the one-thread loop carries no flag tests.
+
+    The write-back is written out here, not called: a serial numba loop that calls or inlines a function
+    taking arrays (or a bundle) pays their reference counting at every bond (1.4-4.4 x the pass's time,
+    measured on the coarse segment)."""
     bi = bonds.bi
     bj = bonds.bj
     bfam = bonds.bfam
     bk = bonds.bk
-    for b in prange(bi.shape[0]):
+    bft = bonds.bft
+    pb_ok = st.pb_ok
+    cb_ok = st.cb_ok
+    pb_fs = st.pb_fs
+    pb_m = st.pb_m
+    pb_kap = st.pb_kap
+    c_fs = st.c_fs
+    brk_step = st.brk_step
+    brk_mode = st.brk_mode
+    brk_xy = st.brk_xy
+    released = st.released
+    if ent is None:
+        lo = 0
+        hi = bi.shape[0]
+    else:
+        lo = ent[0]
+        hi = ent[1]
+        idx = ent[2]
+        flag = ent[3]
+    for e in range(lo, hi):
+        if ent is None:
+            b = e
+            fl = ADD_I | ADD_J | WRITE
+        else:
+            b = idx[e]
+            fl = flag[e]
         i = bi[b]
         j = bj[b]
         ra = r[i]
-        rb = r[j]
+        rb_ = r[j]
         i2 = 2 * i
         j2 = 2 * j
         b3 = 3 * b
         f = bfam[b]
-        pb0 = st.pb_ok[b] == 1
-        cb0 = st.cb_ok[b] == 1
-        d, nx, ny, dus, dth = pair_kinematics(x[i2], x[i2 + 1], x[j2], x[j2 + 1], v[i2], v[i2 + 1], v[j2], v[j2 + 1],
-                                              w[i], w[j], ra, rb, dt)
+        if fl & CROSSING:
+            xa = g.x[rb, i, 0]
+            ya = g.x[rb, i, 1]
+            xb = g.x[rb, j, 0]
+            yb = g.x[rb, j, 1]
+            vxa = g.v[rb, i, 0]
+            vya = g.v[rb, i, 1]
+            vxb = g.v[rb, j, 0]
+            vyb = g.v[rb, j, 1]
+            wa = g.w[rb, i]
+            wb = g.w[rb, j]
+            pb0 = g.pb_ok[rb, b] == 1
+            cb0 = g.cb_ok[rb, b] == 1
+            cfs0 = g.c_fs[rb, b]
+            pbfs0 = g.pb_fs[rb, b]
+            pbm0 = g.pb_m[rb, b]
+            kap0 = g.pb_kap[rb, b]
+        else:
+            xa = x[i2]
+            ya = x[i2 + 1]
+            xb = x[j2]
+            yb = x[j2 + 1]
+            vxa = v[i2]
+            vya = v[i2 + 1]
+            vxb = v[j2]
+            vyb = v[j2 + 1]
+            wa = w[i]
+            wb = w[j]
+            pb0 = pb_ok[b] == 1
+            cb0 = cb_ok[b] == 1
+            cfs0 = c_fs[b]
+            pbfs0 = pb_fs[b]
+            pbm0 = pb_m[b]
+            kap0 = pb_kap[b]
+        d, nx, ny, dus, dth = pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb_, dt)
         (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-            d, nx, ny, dus, dth, ra, rb, bk[b3 + K_D0], bk[b3 + K_KN], bk[b3 + K_KNB], table[f, C_KNKS],
-            table[f, C_MU], table[f, C_CBSIG],
-            table[f, C_CBTAU], table[f, C_LAM], table[f, C_PBKNKS], table[f, C_PBSIG], table[f, C_PBTAU],
-            table[f, C_PBGF], pb0, cb0, st.c_fs[b], st.pb_fs[b], st.pb_m[b], st.pb_kap[b])
-        store_bond(st, b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
-                   x[i2], x[i2 + 1], ra, nx, ny)
-        if rows:
-            store_row(bonds.bft, b, fx, fy, ta, tb)
-        if scatter:
+            d, nx, ny, dus, dth, ra, rb_, bk[b3 + K_D0], bk[b3 + K_KN], bk[b3 + K_KNB], table[f, C_KNKS],
+            table[f, C_MU], table[f, C_CBSIG], table[f, C_CBTAU], table[f, C_LAM], table[f, C_PBKNKS],
+            table[f, C_PBSIG], table[f, C_PBTAU], table[f, C_PBGF], pb0, cb0, cfs0, pbfs0, pbm0, kap0)
+        if fl & WRITE:
+            c_fs[b] = cfs_n
+            if pb0:
+                pb_fs[b] = pbfs
+                pb_m[b] = pbm
+                pb_kap[b] = kap
+            if cb0 and not cb_n:
+                cb_ok[b] = 0
+                released[b] += rel_cb
+            if rel_pb != 0.0:
+                released[b] += rel_pb
+            if pb0 and not pb_n:
+                pb_ok[b] = 0
+            if broke:
+                brk_step[b] = step
+                brk_mode[b] = mode
+                brk_xy[b, 0] = xa + nx * ra
+                brk_xy[b, 1] = ya + ny * ra
+            if rows:
+                bft[b, R_FX] = fx
+                bft[b, R_FY] = fy
+                bft[b, R_TA] = ta
+                bft[b, R_TB] = tb
+            if fl & CROSSING:
+                # the next step's copy of the crossing bond's state
+                copy_bond(b, 1 - rb, st, g)
+        if fl & ADD_I:
             pf[i2] -= fx
             pf[i2 + 1] -= fy
             ptq[i] += ta
+        if fl & ADD_J:
             pf[j2] += fx
             pf[j2 + 1] += fy
             ptq[j] += tb
+
+
+@njit(cache=True, inline="always")
+def copy_bond(b, buf, st, g):
+    """Buffer ``buf`` of bond b's copy = its state (st: dem.bundles.BondState, g: dem.bundles.Copies)."""
+    g.pb_ok[buf, b] = st.pb_ok[b]
+    g.cb_ok[buf, b] = st.cb_ok[b]
+    g.pb_fs[buf, b] = st.pb_fs[b]
+    g.pb_m[buf, b] = st.pb_m[b]
+    g.pb_kap[buf, b] = st.pb_kap[b]
+    g.c_fs[buf, b] = st.c_fs[b]
 
 
 #: serial only: the threads' step calls it per thread (dem.owned), so no parallel twin

@@ -54,6 +54,12 @@ ThreadLists = namedtuple("ThreadLists", ["tp", "bl_ptr", "bl_idx", "bl_flag", "b
                                          "cl_flag", "ccross", "pends", "pe_ptr", "kc_ptr", "kc_idx", "sg_ptr",
                                          "sg_lo", "sg_hi", "sg_run"])
 
+#: the reference step's pairs (dem.integrate.advance_reference): the bonds' ends bi, bj (int64), family bfam and
+#: distance at bonding bd0 (m); the per-pair force buffers of the bonds (bforce, btorque) and of the contacts
+#: (cforce, ctorque), and each particle's bonds and contacts (ptr, pair, side: dem.bonds.particle_csr)
+RefPairs = namedtuple("RefPairs", ["bi", "bj", "bfam", "bd0", "bforce", "btorque", "bptr", "bpair", "bside",
+                                   "cforce", "ctorque", "cptr", "cpair", "cside"])
+
 #: the copies a crossing pair is read from (dem.owned), double-buffered (leading axis 2): its ends'
 #: positions x (2, n, 2), velocities v, spins w; the bonds' state and the contacts' shear force cfs
 Copies = namedtuple("Copies", ["x", "v", "w", "pb_ok", "cb_ok", "pb_fs", "pb_m", "pb_kap", "c_fs", "cfs"])
@@ -63,6 +69,10 @@ Copies = namedtuple("Copies", ["x", "v", "w", "pb_ok", "cb_ok", "pb_fs", "pb_m",
 #: terms eb2 (2n), eb1 (n); each particle's contacts' sum fc (n, 2), tc (n); the contact rows cft (nc, 4),
 #: columns R_*; the wall candidates' rows wrow (columns W_*) and the threads' damping work damp (T)
 Work = namedtuple("Work", ["x1", "v1", "f1", "inv_m2", "active2", "eb2", "eb1", "fc", "tc", "cft", "wrow", "damp"])
+
+#: flags of a thread's pair entry (dem.owned.pair_lists): add the row into the first end, into the second end;
+#: read the pair from the copies (a crossing pair); write the pair's state, row and break record
+ADD_I, ADD_J, CROSSING, WRITE = 1, 2, 4, 8
 
 #: columns of a pair's force row (Bonds.bft, Work.cft): F_x, F_y on the second end (minus it on the first),
 #: torque on the first end, torque on the second

@@ -23,8 +23,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics, store_row, twin
-from .bundles import G_NX, G_NY, G_R, G_X, G_Y
+from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics, twin
+from .bundles import G_NX, G_NY, G_R, G_X, G_Y, R_FX, R_FY, R_TA, R_TB
 
 WALL_CIRCLE, WALL_PLANE = 0, 1
 
@@ -287,19 +287,25 @@ def _contact_pass(p, con, table, dt, cft):
     v = p.v
     w = p.w
     r = p.r
+    pfam = p.pfam
     ci = con.ci
     cj = con.cj
     cfs = con.cfs
+    # the loops of the step read a bundle's arrays through local names and call only functions on scalars:
+    # a bundle's field read in the loop, or a call (even inlined) with array arguments, costs reference
+    # counting at every pair (dem.bonds._bond_pass)
     for k in prange(ci.shape[0]):
-        # a call on scalars (a call with array arguments costs their refcounting per call)
         i = ci[k]
         j = cj[k]
-        f = pair_family(p.pfam[i], p.pfam[j])
+        f = pair_family(pfam[i], pfam[j])
         fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1],
                                          w[i], w[j], r[i], r[j], dt, table[f, C_EC], table[f, C_KNKS],
                                          table[f, C_MU], cfs[k])
         cfs[k] = fs
-        store_row(cft, k, fx, fy, ta, tb)
+        cft[k, R_FX] = fx
+        cft[k, R_FY] = fy
+        cft[k, R_TA] = ta
+        cft[k, R_TB] = tb
 
 
 #: serial only (the one-thread step; the threads' step computes its contacts in dem.owned)

@@ -34,7 +34,7 @@ from numba import njit, prange
 
 from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass, contact_stiffness, gather,
                     parallel_bond_geometry, twin)
-from .bundles import G_X, G_Y, R_FX, R_FY, R_TA, R_TB, Clumps, Copies, Work
+from .bundles import G_X, G_Y, R_FX, R_FY, R_TA, R_TB, Copies, Work
 from .contacts import contact_forces, contact_pass, wall_forces
 from .kick import (_damped, _damped_kick, add_and_clear, drift_clumps_in,  # noqa: F401 (re-exported)
                    kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range, place_clump_members_in, sum4)
@@ -42,20 +42,20 @@ from .owned import copy_particles, owned_step_par, take_copies, wall_reactions
 
 
 @njit(cache=True)
-def compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
-                   bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
-                   ci, cj, cfs, cforce, ctorque, cptr, cpair, cside,
-                   wtype, wgeo, wkn, wptr, widx, wforce, f, tq):
-    """All forces and torques on all particles at the current state: one parallel loop over
-    pairs writes per-pair forces, then each particle gathers its own (no write races)."""
+def compute_forces(p, st, con, walls, ref, table, dt, step):
+    """All forces and torques on all particles at the current state (the reference step's bundles, as
+    :func:`advance_reference`): one parallel loop over pairs writes per-pair forces, then each particle
+    gathers its own (no write races)."""
+    x = p.x
     n = x.shape[0]
-    bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
-                bforce, btorque, brk_step, brk_mode, brk_xy, released)
-    gather(n, bptr, bpair, bside, bforce, btorque, f, tq, False)     # assigns: no zeroing pass
-    if ci.shape[0] > 0:
-        contact_forces(x, v, w, r, pfam, ci, cj, cfs, table, dt, cforce, ctorque)
-        gather(n, cptr, cpair, cside, cforce, ctorque, f, tq, True)
-    wall_forces(x, r, wtype, wgeo, wkn, wptr, widx, f, wforce)
+    bond_forces(x, p.v, p.w, p.r, ref.bi, ref.bj, ref.bfam, ref.bd0, st.pb_ok, st.cb_ok, st.pb_fs, st.pb_m,
+                st.pb_kap, st.c_fs, table, dt, step, ref.bforce, ref.btorque, st.brk_step, st.brk_mode, st.brk_xy,
+                st.released)
+    gather(n, ref.bptr, ref.bpair, ref.bside, ref.bforce, ref.btorque, p.f, p.tq, False)   # assigns: no zeroing
+    if con.ci.shape[0] > 0:
+        contact_forces(x, p.v, p.w, p.r, p.pfam, con.ci, con.cj, con.cfs, table, dt, ref.cforce, ref.ctorque)
+        gather(n, ref.cptr, ref.cpair, ref.cside, ref.cforce, ref.ctorque, p.f, p.tq, True)
+    wall_forces(x, p.r, walls.wtype, walls.wgeo, walls.wkn, walls.wptr, walls.widx, p.f, walls.wforce)
 
 
 @njit(cache=True)
@@ -87,26 +87,35 @@ def drift(x, th, v, w, active, dt):
 
 
 @njit(cache=True)
-def advance_reference(nsteps, dt, alpha, step0, half_skin,
-            x, v, th, w, r, inv_m, inv_i, active, pfam,
-            bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table,
-            bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
-            ci, cj, cfs, cforce, ctorque, cptr, cpair, cside,
-            wtype, wgeo, wvel, wkn, wptr, widx, wforce,
-            cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel,
-            f, tq, x_ref, acc, wsum):
+def advance_reference(nsteps, dt, alpha, step0, half_skin, p, st, con, walls, cl, ref, table, acc):
     """The step loop as it was before the fast path (kept as the reference of
-    tests/dem/test_kernels_equivalence.py): run up to nsteps velocity-Verlet steps; stop early (return the count) when a particle
-    has moved half_skin since the contact list was built, or a position is not finite.
+    tests/dem/test_kernels_equivalence.py): run up to nsteps velocity-Verlet steps; stop early (return the
+    count) when a particle has moved half_skin since the contact list was built, or a position is not finite.
+
+    p, st, con, walls, cl: the dem.bundles Particles, BondState, Contacts, Walls and Clumps, as
+    :func:`advance`; ref: the reference's pairs and per-pair rows (dem.bundles.RefPairs).
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
-    wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
+    walls.wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
+    x = p.x
+    v = p.v
+    th = p.th
+    w = p.w
+    f = p.f
+    tq = p.tq
+    inv_m = p.inv_m
+    inv_i = p.inv_i
+    active = p.active
+    x_ref = p.x_ref
+    wgeo = walls.wgeo
+    wvel = walls.wvel
+    wforce = walls.wforce
+    wsum = walls.wsum
     half_dt = 0.5 * dt
-    nw = wtype.shape[0]
+    nw = walls.wtype.shape[0]
     wold = np.empty((nw, 2))
     lim2 = half_skin * half_skin
-    has_clumps = cx.shape[0] > 0
-    cl = Clumps(cx, cv, cth, cw, c_inv_m, c_inv_i, cptr_c, cmem, crel)
+    has_clumps = cl.cx.shape[0] > 0
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
     acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
     if has_clumps:
@@ -118,10 +127,7 @@ def advance_reference(nsteps, dt, alpha, step0, half_skin,
             wgeo[wl, G_Y] += dt * wvel[wl, 1]
             wold[wl, 0] = wforce[wl, 0]
             wold[wl, 1] = wforce[wl, 1]
-        compute_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt,
-                       step0 + s, bforce, btorque, brk_step, brk_mode, brk_xy, released, bptr, bpair, bside,
-                       ci, cj, cfs, cforce, ctorque, cptr, cpair, cside, wtype, wgeo, wkn, wptr, widx, wforce,
-                       f, tq)
+        compute_forces(p, st, con, walls, ref, table, dt, step0 + s)
         for wl in range(nw):
             wsum[wl, 0] += wforce[wl, 0]
             wsum[wl, 1] += wforce[wl, 1]
@@ -130,8 +136,8 @@ def advance_reference(nsteps, dt, alpha, step0, half_skin,
                              + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
         last = s == nsteps - 1
         if not last and (s & 15) == 15:
-            for p in range(x.shape[0]):
-                d2 = (x[p, 0] - x_ref[p, 0]) ** 2 + (x[p, 1] - x_ref[p, 1]) ** 2
+            for q in range(x.shape[0]):
+                d2 = (x[q, 0] - x_ref[q, 0]) ** 2 + (x[q, 1] - x_ref[q, 1]) ** 2
                 if not (d2 <= lim2):
                     last = True
                     break
@@ -321,7 +327,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr, p, bonds, st, con, walls,
                 f[q, 0] = 0.0
                 f[q, 1] = 0.0
                 tq[q] = 0.0
-            bond_pass(wk.x1, wk.v1, w, p.r, wk.f1, tq, bonds, st, table, dt, step0 + s, True, last)
+            bond_pass(wk.x1, wk.v1, w, p.r, wk.f1, tq, bonds, st, table, dt, step0 + s, last, None, g, 0)
             if has_contacts:
                 contact_pass(p, con, table, dt, wk.cft)
                 add_contact_rows(con.ci, con.cj, wk.cft, wk.fc, wk.tc, f, tq)

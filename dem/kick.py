@@ -116,6 +116,10 @@ def kick_clumps_n(clumps, cl, x, f, tq, alpha, half_dt, nkicks):
     cx = cl.cx
     cv = cl.cv
     cw = cl.cw
+    ptr = cl.ptr
+    mem = cl.mem
+    inv_m = cl.inv_m
+    inv_i = cl.inv_i
     damp1 = 0.0
     damp2 = 0.0
     for q in range(clumps.shape[0]):
@@ -123,8 +127,8 @@ def kick_clumps_n(clumps, cl, x, f, tq, alpha, half_dt, nkicks):
         fx = 0.0
         fy = 0.0
         t = 0.0
-        for k in range(cl.ptr[c], cl.ptr[c + 1]):
-            p = cl.mem[k]
+        for k in range(ptr[c], ptr[c + 1]):
+            p = mem[k]
             fx += f[p, 0]
             fy += f[p, 1]
             t += tq[p] + (x[p, 0] - cx[c, 0]) * f[p, 1] - (x[p, 1] - cx[c, 1]) * f[p, 0]
@@ -137,9 +141,9 @@ def kick_clumps_n(clumps, cl, x, f, tq, alpha, half_dt, nkicks):
                 damp1 += e
             else:
                 damp2 += e
-            cv[c, 0] += half_dt * fdx * cl.inv_m[c]
-            cv[c, 1] += half_dt * fdy * cl.inv_m[c]
-            cw[c] += half_dt * md * cl.inv_i[c]
+            cv[c, 0] += half_dt * fdx * inv_m[c]
+            cv[c, 1] += half_dt * fdy * inv_m[c]
+            cw[c] += half_dt * md * inv_i[c]
     return damp1, damp2
 
 
@@ -162,13 +166,16 @@ def place_clump_members_in(clumps, cl, x, v, w):
     cx = cl.cx
     cv = cl.cv
     cw = cl.cw
+    cth = cl.cth
+    ptr = cl.ptr
+    mem = cl.mem
     crel = cl.rel
     for q in range(clumps.shape[0]):
         c = clumps[q]
-        cs = math.cos(cl.cth[c])
-        sn = math.sin(cl.cth[c])
-        for k in range(cl.ptr[c], cl.ptr[c + 1]):
-            p = cl.mem[k]
+        cs = math.cos(cth[c])
+        sn = math.sin(cth[c])
+        for k in range(ptr[c], ptr[c + 1]):
+            p = mem[k]
             rx = cs * crel[k, 0] - sn * crel[k, 1]
             ry = sn * crel[k, 0] + cs * crel[k, 1]
             x[p, 0] = cx[c, 0] + rx
@@ -181,11 +188,15 @@ def place_clump_members_in(clumps, cl, x, v, w):
 @njit(cache=True)
 def drift_clumps_in(clumps, cl, x, v, w, dt):
     """Drift of the clumps ``clumps`` and their members."""
+    cx = cl.cx
+    cv = cl.cv
+    cth = cl.cth
+    cw = cl.cw
     for q in range(clumps.shape[0]):
         c = clumps[q]
-        cl.cx[c, 0] += dt * cl.cv[c, 0]
-        cl.cx[c, 1] += dt * cl.cv[c, 1]
-        cl.cth[c] += dt * cl.cw[c]
+        cx[c, 0] += dt * cv[c, 0]
+        cx[c, 1] += dt * cv[c, 1]
+        cth[c] += dt * cw[c]
     place_clump_members_in(clumps, cl, x, v, w)
 
 

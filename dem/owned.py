@@ -36,16 +36,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .bonds import (C_CBSIG, C_CBTAU, C_EC, C_KNKS, C_LAM, C_MU, C_PBGF, C_PBKNKS, C_PBSIG, C_PBTAU, K_D0, K_KN,
-                    K_KNB, bond_law, bond_pass, pair_kinematics, store_bond, store_row)
-from .bundles import W_FX, W_FY, W_TOUCH, bond_slice
+from .bonds import C_EC, C_KNKS, C_MU, bond_pass, copy_bond
+from .bundles import ADD_I, ADD_J, CROSSING, W_FX, W_FY, W_TOUCH, WRITE, bond_slice
 from .contacts import contact_law, pair_family, wall_overlap
 from .kick import (add_clear_flat, drift_clumps_in, kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
                    place_clump_members_in, sum4, zero_flat)
 
-#: entry flags of a thread's pair list: add the row into the first end, into the second end;
-#: read the pair from the copies (a crossing pair); write the pair's state, row and break record
-ADD_I, ADD_J, CROSSING, WRITE = 1, 2, 4, 8
+#: the entry flags of a thread's pair list, ADD_I, ADD_J, CROSSING, WRITE: dem.bundles (imported above)
 
 
 def thread_ranges(n: int, bi: np.ndarray, bj: np.ndarray, nthreads: int) -> np.ndarray:
@@ -138,79 +135,6 @@ def clump_lists(tp: np.ndarray, cptr_c: np.ndarray, cmem: np.ndarray):
     return np.searchsorted(thr[idx], np.arange(nthr + 1)).astype(np.int64), idx
 
 
-@njit(cache=True, error_model="numpy")     # as dem.bonds.bond_pass: a zero distance ends in the engine's check
-def _bond_entries(e0, e1, rb, rows, step, dt, x, v, w, r, f, tq, bonds, st, table, bl_idx, bl_flag, g):
-    """The thread's bond entries e0:e1 (:func:`pair_lists`' flags), on flat views of x, v, f (2n) as
-    dem.bonds._bond_pass: each bond's law (dem.bonds.bond_law), read from the copies ``g`` (buffer rb, a
-    dem.bundles.Copies) for a crossing bond; when the entry writes, its state written back
-    (dem.bonds.store_bond), its row (only if ``rows``, on a chunk's last step, as dem.bonds._bond_pass) and,
-    for a crossing bond, its next copy; its force added into the own ends."""
-    bi = bonds.bi
-    bj = bonds.bj
-    bk = bonds.bk
-    for e in range(e0, e1):
-        b = bl_idx[e]
-        fl = bl_flag[e]
-        i = bi[b]
-        j = bj[b]
-        fm = bonds.bfam[b]
-        if fl & CROSSING:
-            xa = g.x[rb, i, 0]
-            ya = g.x[rb, i, 1]
-            xb = g.x[rb, j, 0]
-            yb = g.x[rb, j, 1]
-            vxa = g.v[rb, i, 0]
-            vya = g.v[rb, i, 1]
-            vxb = g.v[rb, j, 0]
-            vyb = g.v[rb, j, 1]
-            wa = g.w[rb, i]
-            wb = g.w[rb, j]
-            pb = g.pb_ok[rb, b] == 1
-            bonded = g.cb_ok[rb, b] == 1
-            cfs0 = g.c_fs[rb, b]
-            pbfs0 = g.pb_fs[rb, b]
-            pbm0 = g.pb_m[rb, b]
-            kap0 = g.pb_kap[rb, b]
-        else:
-            xa = x[2 * i]
-            ya = x[2 * i + 1]
-            xb = x[2 * j]
-            yb = x[2 * j + 1]
-            vxa = v[2 * i]
-            vya = v[2 * i + 1]
-            vxb = v[2 * j]
-            vyb = v[2 * j + 1]
-            wa = w[i]
-            wb = w[j]
-            pb = st.pb_ok[b] == 1
-            bonded = st.cb_ok[b] == 1
-            cfs0 = st.c_fs[b]
-            pbfs0 = st.pb_fs[b]
-            pbm0 = st.pb_m[b]
-            kap0 = st.pb_kap[b]
-        d, nx, ny, dus, dth = pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, r[i], r[j], dt)
-        (fx, fy, ta, tb, cfs_n, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, nx, ny) = bond_law(
-            d, nx, ny, dus, dth, r[i], r[j], bk[3 * b + K_D0], bk[3 * b + K_KN], bk[3 * b + K_KNB], table[fm, C_KNKS],
-            table[fm, C_MU], table[fm, C_CBSIG], table[fm, C_CBTAU], table[fm, C_LAM], table[fm, C_PBKNKS],
-            table[fm, C_PBSIG], table[fm, C_PBTAU], table[fm, C_PBGF], pb, bonded, cfs0, pbfs0, pbm0, kap0)
-        if fl & WRITE:
-            store_bond(st, b, cfs_n, pb, bonded, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb, rel_pb, broke, step,
-                       xa, ya, r[i], nx, ny)
-            if rows:
-                store_row(bonds.bft, b, fx, fy, ta, tb)
-            if fl & CROSSING:
-                # the next step's copy of the crossing bond's state
-                copy_bond(b, 1 - rb, st, g)
-        if fl & ADD_I:
-            f[2 * i] -= fx
-            f[2 * i + 1] -= fy
-            tq[i] += ta
-        if fl & ADD_J:
-            f[2 * j] += fx
-            f[2 * j + 1] += fy
-            tq[j] += tb
-
-
 def _owned_step(nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con, walls, cl, thr, table, g, wk):
     """One step's forces and kick, thread t on its particles [thr.tp[t], thr.tp[t+1]) (module docstring).
 
@@ -252,6 +176,19 @@ def _thread_step(t, nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con,
     damp = wk.damp
     cfs = con.cfs
     g_cfs = g.cfs
+    gx = g.x
+    gv = g.v
+    gw = g.w
+    ci = con.ci
+    cj = con.cj
+    pfam = p.pfam
+    cl_idx = thr.cl_idx
+    cl_flag = thr.cl_flag
+    wtype = walls.wtype
+    wgeo = walls.wgeo
+    wkn = walls.wkn
+    wptr = walls.wptr
+    widx = walls.widx
     plo = thr.tp[t]
     phi = thr.tp[t + 1]
     # on flat views (f1 is f's): vectorised
@@ -264,21 +201,21 @@ def _thread_step(t, nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con,
             b0 = np.int64(thr.bl_idx[thr.sg_lo[sg]])
             b1 = np.int64(thr.bl_idx[thr.sg_hi[sg] - 1]) + 1
             run, run_st = bond_slice(bonds, st, b0, b1)
-            bond_pass(x1, v1, w, r, f1, tq, run, run_st, table, dt, step, True, last)
+            bond_pass(x1, v1, w, r, f1, tq, run, run_st, table, dt, step, last, None, g, rb)
             continue
-        _bond_entries(thr.sg_lo[sg], thr.sg_hi[sg], rb, last, step, dt, x1, v1, w, r, f1, tq, bonds, st, table,
-                      thr.bl_idx, thr.bl_flag, g)
+        bond_pass(x1, v1, w, r, f1, tq, bonds, st, table, dt, step, last,
+                  (thr.sg_lo[sg], thr.sg_hi[sg], thr.bl_idx, thr.bl_flag), g, rb)
     # contacts: each particle's contact rows summed apart (fc, tc), then added (dem.integrate.add_contact_rows)
     for e in range(thr.cl_ptr[t], thr.cl_ptr[t + 1]):
-        k = thr.cl_idx[e]
-        fl = thr.cl_flag[e]
-        i = con.ci[k]
-        j = con.cj[k]
-        fm = pair_family(p.pfam[i], p.pfam[j])
+        k = cl_idx[e]
+        fl = cl_flag[e]
+        i = ci[k]
+        j = cj[k]
+        fm = pair_family(pfam[i], pfam[j])
         if fl & CROSSING:
-            fx, fy, ta, tb, fs = contact_law(g.x[rb, i, 0], g.x[rb, i, 1], g.x[rb, j, 0], g.x[rb, j, 1],
-                                             g.v[rb, i, 0], g.v[rb, i, 1], g.v[rb, j, 0], g.v[rb, j, 1],
-                                             g.w[rb, i], g.w[rb, j], r[i], r[j], dt, table[fm, C_EC],
+            fx, fy, ta, tb, fs = contact_law(gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1],
+                                             gv[rb, i, 0], gv[rb, i, 1], gv[rb, j, 0], gv[rb, j, 1],
+                                             gw[rb, i], gw[rb, j], r[i], r[j], dt, table[fm, C_EC],
                                              table[fm, C_KNKS], table[fm, C_MU], g_cfs[rb, k])
         else:
             fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
@@ -301,14 +238,14 @@ def _thread_step(t, nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con,
         add_clear_flat(f1[2 * plo:2 * phi], fc.reshape(fc.size)[2 * plo:2 * phi])
         add_clear_flat(tq[plo:phi], tc[plo:phi])
     # walls (dem.contacts.wall_forces on the own particles, in the same order)
-    for wl in range(walls.wtype.shape[0]):
-        for k in range(walls.wptr[wl], walls.wptr[wl + 1]):
-            q = walls.widx[k]
+    for wl in range(wtype.shape[0]):
+        for k in range(wptr[wl], wptr[wl + 1]):
+            q = widx[k]
             if q < plo or q >= phi:
                 continue
-            ov, nx, ny = wall_overlap(walls.wtype[wl], walls.wgeo[wl], x[q, 0], x[q, 1], r[q])
+            ov, nx, ny = wall_overlap(wtype[wl], wgeo[wl], x[q, 0], x[q, 1], r[q])
             if ov > 0.0:
-                fn = walls.wkn[wl] * ov
+                fn = wkn[wl] * ov
                 f[q, 0] += fn * nx
                 f[q, 1] += fn * ny
                 wrow[k, W_FX] = fn * nx
@@ -345,24 +282,19 @@ def _thread_step(t, nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con,
 def copy_particles(parts, buf, p, g):
     """g.x[buf, q], g.v[buf, q], g.w[buf, q] = the positions, velocities and spins of the particles q in
     ``parts`` (p: dem.bundles.Particles, g: dem.bundles.Copies)."""
+    x = p.x
+    v = p.v
+    w = p.w
+    gx = g.x
+    gv = g.v
+    gw = g.w
     for k in range(parts.shape[0]):
         q = parts[k]
-        g.x[buf, q, 0] = p.x[q, 0]
-        g.x[buf, q, 1] = p.x[q, 1]
-        g.v[buf, q, 0] = p.v[q, 0]
-        g.v[buf, q, 1] = p.v[q, 1]
-        g.w[buf, q] = p.w[q]
-
-
-@njit(cache=True, inline="always")
-def copy_bond(b, buf, st, g):
-    """Buffer ``buf`` of bond b's copy = its state (st: dem.bundles.BondState, g: dem.bundles.Copies)."""
-    g.pb_ok[buf, b] = st.pb_ok[b]
-    g.cb_ok[buf, b] = st.cb_ok[b]
-    g.pb_fs[buf, b] = st.pb_fs[b]
-    g.pb_m[buf, b] = st.pb_m[b]
-    g.pb_kap[buf, b] = st.pb_kap[b]
-    g.c_fs[buf, b] = st.c_fs[b]
+        gx[buf, q, 0] = x[q, 0]
+        gx[buf, q, 1] = x[q, 1]
+        gv[buf, q, 0] = v[q, 0]
+        gv[buf, q, 1] = v[q, 1]
+        gw[buf, q] = w[q]
 
 
 @njit(cache=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .bonds import particle_csr
+from .bundles import BondState, Contacts, Particles, RefPairs, Walls
 from .contacts import find_pairs, wall_candidates
 from .integrate import advance_reference
 
@@ -38,14 +39,16 @@ def run_steps_reference(sim, nsteps: int, chunk: int = 200) -> None:
         ctorque = np.zeros((len(sim.ci), 2))
         sim.wptr, sim.widx = wall_candidates(sim.x, sim.r, sim.wtype, sim.wgeo, sim.skin + wall_travel)
         sim.x_ref = sim.x.copy()
-        got = advance_reference(k, sim.dt, sim.alpha, sim.step, 0.5 * sim.skin,
-                                sim.x, sim.v, sim.th, sim.w, sim.r, sim.inv_m, sim.inv_i, sim.active, sim.pfam,
-                                sim.bi, sim.bj, sim.bfam, sim.bd0, sim.pb_ok, sim.cb_ok, sim.pb_fs, sim.pb_m, sim.pb_kap,
-                                sim.c_fs, sim.table, bforce, btorque, sim.brk_step, sim.brk_mode, sim.brk_xy,
-                                sim.released, bptr, bpair, bside, sim.ci, sim.cj, sim.cfs, cforce, ctorque, cptr, cpair,
-                                cside, sim.wtype, sim.wgeo, sim.wvel, sim.wkn, sim.wptr, sim.widx, sim.wforce,
-                                sim.cx, sim.cv, sim.cth, sim.cw, sim.c_inv_m, sim.c_inv_i, sim.cptr_c, sim.cmem,
-                                sim.crel, sim.f, sim.tq, sim.x_ref, sim.acc, sim.wsum)
+        p = Particles(sim.x, sim.v, sim.th, sim.w, sim.r, sim.inv_m, sim.inv_i, sim.active, sim.pfam, sim.f, sim.tq,
+                      sim.x_ref)
+        st = BondState(sim.pb_ok, sim.cb_ok, sim.pb_fs, sim.pb_m, sim.pb_kap, sim.c_fs, sim.brk_step, sim.brk_mode,
+                       sim.brk_xy, sim.released)
+        walls = Walls(sim.wtype, sim.wgeo, sim.wvel, sim.wkn, sim.wptr, sim.widx, sim.wforce, sim.wsum)
+        ref = RefPairs(sim.bi, sim.bj, sim.bfam, sim.bd0, bforce, btorque, bptr, bpair, bside, cforce, ctorque, cptr,
+                       cpair, cside)
+        con = Contacts(sim.ci, sim.cj, sim.cfs)
+        got = advance_reference(k, sim.dt, sim.alpha, sim.step, 0.5 * sim.skin, p, st, con, walls, sim._clumps(), ref,
+                                sim.table, sim.acc)
         sim.step += got
         done += got
         sim.check()
