@@ -23,7 +23,9 @@ def add_parser(sub) -> None:
     p.add_argument("--solver", choices=("dem", "fem"), default="fem")
     p.add_argument("--resolution", choices=list(RESOLUTIONS), default="coarse")
     p.add_argument("--out", required=True, metavar="DIR", help="where the diagnosis files go")
-    p.add_argument("--store", metavar="DIR", help="model-run store (default: DIR/runs); runs found there are reused")
+    p.add_argument("--store", metavar="DIR",
+                   help="the result store (compare/store.py, shared with `dtrs compare`; default: $DTRS_STORE, "
+                        "else DIR/store); runs found there are reused")
     p.add_argument("--mechanisms", metavar="NAME,...",
                    help=f"a subset of the catalogue (default all: {','.join(MECHANISMS)}); 'none': only the "
                         "discrepancy test")
@@ -37,8 +39,9 @@ def add_parser(sub) -> None:
                    help="relative numerical uncertainty measured elsewhere (replaces --refine-cases)")
     p.add_argument("--assumed-cv", type=float, metavar="CV",
                    help="specimen coefficient of variation for rows that report no std (sem = CV value / sqrt n)")
-    p.add_argument("--screen", choices=("all", "far"), default="all",
-                   help="screening runs per mechanism and case: every grid value (default) or the far end only")
+    p.add_argument("--screen", choices=("all", "far", "adaptive"), default="adaptive",
+                   help="screening runs per mechanism and case: every grid value, the far end only, or "
+                        "the far end first and the rest of the grid for the leading candidates only (default)")
     p.add_argument("--bootstrap", type=int, default=400, metavar="B", help="null replicates (default 400)")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     p.add_argument("--workers", type=int, metavar="N", help="local dask workers for the model runs (default: none, "
@@ -66,7 +69,9 @@ def cmd_diagnose(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise DiagnoseError(f"--workers = {args.workers}: allowed an integer >= 1")
     out = Path(args.out)
-    store = Path(args.store) if args.store else out / "runs"
+    from compare.store import store_root
+
+    store = Path(args.store) if args.store else store_root(out)
     d = diagnose(rows, solver=args.solver, resolution=args.resolution, store=store, mechanisms=mechs,
                  layout_seeds=args.layout_seeds, refine_cases=args.refine_cases, assumed_cv=args.assumed_cv,
                  scheduler=args.scheduler, workers=args.workers, bootstrap=args.bootstrap, seed=args.seed,
