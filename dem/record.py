@@ -68,8 +68,8 @@ def _check_inputs(layout, test, resolution, seed, params, grain_model):
 
 #: files whose source decides a run's numbers (the run cache's key includes their hash): those every
 #: test uses, and each test's own driver (an edit of one driver keeps the other tests' records)
-_COMMON_SOURCES = ("bonds.py", "bundles.py", "contacts.py", "engine.py", "integrate.py", "kick.py", "mechanisms.py", "model.py",
-                   "owned.py", "packing.py", "params.py", "stability.py", "virtual/common.py")
+_COMMON_SOURCES = ("bonds.py", "bundles.py", "contacts.py", "engine.py", "integrate.py", "kick.py", "mechanisms.py",
+                   "model.py", "owned.py", "packing.py", "params.py", "stability.py", "virtual/common.py")
 #: modules a run imports that cannot change its numbers (tests/dem/test_api.py holds the two lists
 #: to every dem module a run imports)
 _NUMBERLESS_SOURCES = ("checkpoint.py", "errors.py")
