@@ -203,17 +203,18 @@ def test_an_interrupted_force_leaves_the_old_set_or_a_marked_incomplete_one(tmp_
 
 @pytest.mark.slow
 def test_sigint_to_a_running_fem_sweep_with_force_keeps_the_old_set(tmp_path):
-    """A real SIGINT to ``dtrs sweep matrix --solver fem --force`` while its run writes frames: exit 130
+    """A real SIGINT to ``dtrs sweep conc-50 --solver fem --force`` while its run writes frames: exit 130
     with the FEM's own message (before: it spoke of DEM checkpoints), and the case folder holds its old
     complete set byte for byte, or the new one whole where the worker committed it during the shutdown
-    (before: old result.json, a .pvd of the new frames, a mix of .vtu)."""
-    case = tmp_path / "fem" / "matrix"
+    (before: old result.json, a .pvd of the new frames, a mix of .vtu). The 50 % segment, not the matrix
+    bar: a coarse matrix bar can finish between its second frame and the signal."""
+    case = tmp_path / "fem" / "conc-50"
     case.mkdir(parents=True)
     old = {"result.json": "{}", "fem.pvd": '<VTKFile><Collection>\n<DataSet timestep="0" part="0" '
                                           'file="fem_0000.vtu"/>\n</Collection></VTKFile>\n', "fem_0000.vtu": "old"}
     for name, text in old.items():
         (case / name).write_text(text)
-    p = subprocess.Popen(CLI + ["sweep", "matrix", "--solver", "fem", "--force", "--quiet", "--out", str(tmp_path)],
+    p = subprocess.Popen(CLI + ["sweep", "conc-50", "--solver", "fem", "--force", "--quiet", "--out", str(tmp_path)],
                          cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     staged = case / outdir.STAGING_DIR / "fem_0001.vtu"
     t0 = time.perf_counter()
