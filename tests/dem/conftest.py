@@ -10,13 +10,19 @@ def start_params():
 
 
 @pytest.fixture(scope="session")
-def golden_matrix_bend():
-    """The matrix-bar golden's run (coarse, packing 0, shipped parameters, the code's bend protocol), made
-    once for the golden check and the loading-rate check."""
+def goldens_script():
+    """bench/dem_goldens.py as a module: the script that writes the DEM goldens and measures them."""
     import importlib.util
     from pathlib import Path
     path = Path(__file__).resolve().parents[2] / "bench" / "dem_goldens.py"
     spec = importlib.util.spec_from_file_location("dem_goldens", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    return mod.run_golden("matrix_bend")
+    return mod
+
+
+@pytest.fixture(scope="session")
+def golden_matrix_bend(goldens_script):
+    """The matrix-bar golden's run (coarse, packing 0, shipped parameters, the code's bend protocol), made
+    once for the golden check and the loading-rate check."""
+    return goldens_script.run_golden("matrix_bend")

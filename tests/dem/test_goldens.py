@@ -5,7 +5,6 @@ matrix bar's or the Table 5 segment's bend, or the matrix UCS, past its toleranc
 Regenerating the goldens is a deliberate commit (``PYTHONPATH=. python bench/dem_goldens.py``), and so is a
 new shipped parameter file: the goldens name the parameter hash they were made with."""
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -16,16 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 GOLDENS = json.loads((ROOT / "tests" / "dem" / "goldens_coarse.json").read_text())
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("dem_goldens", ROOT / "bench" / "dem_goldens.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def _check(name, rec=None):
+def _check(script, name, rec=None):
     g = GOLDENS["runs"][name]
-    script = _script()
     got = script.measure(name) if rec is None else script.quantities(name, rec)
     assert got["params_hash"] == g["params_hash"], (
         f"the shipped coarse parameters are not those golden {name!r} was made with (commit {g['commit']}): "
@@ -34,28 +25,28 @@ def _check(name, rec=None):
     assert not bad, "; ".join(bad) + f" (golden from commit {g['commit']}, {g['date_utc']}: {g['command']})"
 
 
-def test_golden_tolerances_are_the_scripts():
+def test_golden_tolerances_are_the_scripts(goldens_script):
     """The file's tolerances are the script's (a hand edit of the file would show here)."""
-    script = _script()
+    script = goldens_script
     for name, g in GOLDENS["runs"].items():
         assert {q: list(t) for q, t in script.TOLERANCES[name].items()} == g["tolerances"], name
         assert g["commit"] and g["command"] and g["date_utc"]
 
 
-def test_matrix_bar_bend_matches_golden(golden_matrix_bend):
-    _check("matrix_bend", golden_matrix_bend)
+def test_matrix_bar_bend_matches_golden(goldens_script, golden_matrix_bend):
+    _check(goldens_script, "matrix_bend", golden_matrix_bend)
 
 
-def test_matrix_ucs_matches_golden():
-    _check("matrix_ucs")
+def test_matrix_ucs_matches_golden(goldens_script):
+    _check(goldens_script, "matrix_ucs")
 
 
 @pytest.mark.slow
-def test_table5_segment_bend_matches_golden(tmp_path):
+def test_table5_segment_bend_matches_golden(goldens_script, tmp_path):
     """The golden's run, with its outputs written: besides the golden quantities, a failed bar with a crack
     near midspan, the record and the VTK series."""
-    rec = _script().run_golden("segment_bend", out_dir=tmp_path)
-    _check("segment_bend", rec)
+    rec = goldens_script.run_golden("segment_bend", out_dir=tmp_path)
+    _check(goldens_script, "segment_bend", rec)
     assert rec.stiffness_definition == "load_pin_travel"
     assert rec.extra["stiffness_midspan_gauge_n_per_mm"] > rec.stiffness_n_per_mm
     assert len(rec.crack_path_mm) >= 3
