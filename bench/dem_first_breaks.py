@@ -292,7 +292,7 @@ def main(argv=None) -> int:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         from dem import model as M
         from dem_packing_voids import stratified_packing
-        M.pack_box_cached = lambda w, h, rm, q, sd, max_iter: stratified_packing(w, h, rm, q, sd, max_iter)
+        M.pack_box_cached = lambda w, h, rm, q, sd, max_iter, **kw: stratified_packing(w, h, rm, q, sd, max_iter)
     rows = [analyse(x, a.first) for x in recs]
     summ = summarise(rows)
     _print(rows, summ)

@@ -12,7 +12,9 @@ bar's porosity, for
 * ``shipped``: the bar's packing as every run builds it (dem.packing.pack_box_cached);
 * ``stratified``: the same number and radii of discs (the same draw of radii), centres one per cell of a
   jittered grid (uniform in each cell), then the same overlap removal (dem.packing._relax, the same tolerance
-  and sweep limit). An alternative start, not used by the solver: a remedy to try, recalibration needed.
+  and sweep limit). The first try of the remedy, kept here so that its rows reproduce;
+* ``library``: dem.packing's ``"stratified"`` generator (stratified radii of exact total area, a jittered
+  grid with the spare cells spread over the rows; the level's ``packing`` field selects it).
 
 Writes one JSON document (rows per seed and method) and prints a table.
 """
@@ -57,8 +59,10 @@ def model_of(layout, level, seed, method):
     from dem import model as M
     if method == "shipped":
         return M.build_model(layout, level, seed)
+    if method == "library":
+        return M.build_model(layout, level, seed, packing="stratified")
     orig = M.pack_box_cached
-    M.pack_box_cached = lambda w, h, rm, q, sd, max_iter: stratified_packing(w, h, rm, q, sd, max_iter)
+    M.pack_box_cached = lambda w, h, rm, q, sd, max_iter, **kw: stratified_packing(w, h, rm, q, sd, max_iter)
     try:
         return M.build_model(layout, level, seed)
     finally:
@@ -74,7 +78,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     lo, hi = (int(s) for s in a.seeds.split("-"))
     from cases import atomic_write_text, get_layout
-    from dem_first_breaks import loosest_window
+    from dem_first_breaks import _face, loosest_window
     layout = get_layout("matrix")
     rows = []
     for method in a.methods.split(","):
@@ -82,14 +86,16 @@ def main(argv=None) -> int:
             m = model_of(layout, a.level, sd, method)
             deg = np.bincount(m.bi, minlength=len(m.r)) + np.bincount(m.bj, minlength=len(m.r))
             lw = loosest_window(m, layout.specimen)
+            face = _face(m, layout.specimen)
             row = {"method": method, "seed": sd, "porosity": m.stats["porosity"],
                    "coordination": m.stats["coordination"], "discs_with_fewer_than_2_bonds": int(np.sum(deg < 2)),
-                   "loosest_window_in_tension": lw}
+                   "loosest_window_in_tension": lw, "face_band_porosity_4rm": face["band_porosity_4rm"],
+                   "n_face_bonds_middle_third": face["n_face_bonds"]}
             rows.append(row)
             print(f"{method:10s} seed {sd}: porosity {row['porosity']:.3f}, coordination {row['coordination']:.2f}, "
                   f"{row['discs_with_fewer_than_2_bonds']} discs with < 2 bonds; loosest window in tension: "
                   f"porosity {lw['porosity']:.3f}, coordination {lw['coordination']:.2f} at ({lw['x_mm']:.1f}, "
-                  f"{lw['y_mm']:.1f}) mm", flush=True)
+                  f"{lw['y_mm']:.1f}) mm; face band porosity {row['face_band_porosity_4rm']:.3f}", flush=True)
     summary = {}
     for method in a.methods.split(","):
         v = [r["loosest_window_in_tension"]["porosity"] for r in rows if r["method"] == method]

@@ -30,7 +30,7 @@ def main(argv=None) -> int:
     from dem import model as M
     from dem.api import run
     from dem_packing_voids import stratified_packing
-    M.pack_box_cached = lambda w, h, rm, q, sd, max_iter: stratified_packing(w, h, rm, q, sd, max_iter)
+    M.pack_box_cached = lambda w, h, rm, q, sd, max_iter, **kw: stratified_packing(w, h, rm, q, sd, max_iter)
     for sd in [int(s) for s in a.seeds.split(",")]:
         t = time.time()
         rec = run(get_layout("matrix"), test="bend", resolution=a.level, seed=sd, params=a.params, progress=False,

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .packing import check_resolution, pack_box_cached
+from .packing import DEFAULT_METHOD, check_method, check_resolution, pack_box_cached
 
 BOND_GAP = 0.1            # bonding tolerance, fraction of the mean radius
 GRAIN_MODELS = ("clump", "cluster")
@@ -68,9 +68,12 @@ def _inside_convex(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
 
 
 def build_model(layout, resolution: str = "coarse", seed: int = 0, grain_model: str = "clump",
-                box_mm: tuple[float, float] | None = None, radius_scale: float = 1.0) -> Model:
-    """Discretise ``layout`` (or a bare box of ``box_mm`` = (width, height) when layout is None)."""
+                box_mm: tuple[float, float] | None = None, radius_scale: float = 1.0,
+                packing: str = DEFAULT_METHOD) -> Model:
+    """Discretise ``layout`` (or a bare box of ``box_mm`` = (width, height) when layout is None), packed by the
+    generator ``packing`` (:data:`dem.packing.METHODS`)."""
     res = check_resolution(resolution)
+    check_method(packing)
     if grain_model not in GRAIN_MODELS:
         raise ValueError(f"grain_model = {grain_model!r}: allowed {list(GRAIN_MODELS)}")
     if layout is not None:
@@ -82,7 +85,7 @@ def build_model(layout, resolution: str = "coarse", seed: int = 0, grain_model: 
         verts = np.zeros((0, 6, 2))
     top = max(height, float(verts[:, :, 1].max()) if len(verts) else height)
     rmean = res["mean_radius_mm"] * MM * radius_scale
-    pk = pack_box_cached(width, top, rmean, res["radius_ratio"], seed, max_iter=res["max_sweeps"])
+    pk = pack_box_cached(width, top, rmean, res["radius_ratio"], seed, max_iter=res["max_sweeps"], method=packing)
     x, r = pk.x.copy(), pk.r.copy()
     grain = -np.ones(len(r), np.int64)
     for g in range(len(verts)):
@@ -132,7 +135,7 @@ def build_model(layout, resolution: str = "coarse", seed: int = 0, grain_model: 
         "n_bonds_by_family": {name: int(np.sum(bfam == k)) for k, name in enumerate(("matrix", "diamond", "boundary"))},
         "porosity": 1.0 - solid / (width * height),
         "coordination": 2.0 * len(i) / max(len(r), 1),
-        "mean_radius_mm": rmean / MM, "radius_ratio": res["radius_ratio"],
+        "mean_radius_mm": rmean / MM, "radius_ratio": res["radius_ratio"], "packing": packing,
         "packing_iterations": pk.iterations, "grains_discretised": int(len(grains_with_discs)),
         "grains_without_discs": int(len(verts) - len(grains_with_discs)),
     }

@@ -34,6 +34,10 @@ Fields of every family (SI):
 
 ``density_kg_m3`` is required for ``matrix`` and ``diamond`` (particle families).
 
+Beside its families a level may name its packing generator, ``"packing": "stratified"`` (one of
+:data:`dem.packing.METHODS`; absent: ``"poisson"``, the generator of every file written before the choice
+existed, whose :func:`params_hash` it leaves unchanged).
+
 PC2004 give contact-bond strengths as forces; we give them as stresses over
 the contact-bond area 2 r_min t so that one number serves every particle size.
 """
@@ -50,6 +54,8 @@ import numpy as np
 
 from cases.paramfile import read_params
 
+from .packing import DEFAULT_METHOD, METHODS
+
 FORMAT = "dtrs-dem-params"
 VERSION = 1
 LEVELS = ("coarse", "default", "fine")
@@ -64,6 +70,8 @@ BOND_FIELDS = (
 #: the files written before the softening law read as they did)
 OPTIONAL_FIELDS = {"pb_fracture_energy_j_m2": 0.0, "pb_plateau_fraction": 0.0}
 PARTICLE_FAMILIES = ("matrix", "diamond")
+#: a level's key (beside its families) naming its packing generator (dem.packing.METHODS)
+PACKING_KEY = "packing"
 DEFAULT_PATH = Path(__file__).with_name("params") / "default.json"
 
 # Column order of the per-family table the kernels read (see dem.bonds).
@@ -150,10 +158,17 @@ def validate(doc, level: str | None = None) -> dict:
         for fam in FAMILIES:
             if fam not in fam_blocks:
                 raise ValueError(f"params.levels.{lvl}.{fam}: missing; required families {list(FAMILIES)}")
-        unknown = set(fam_blocks) - set(FAMILIES)
+        unknown = set(fam_blocks) - set(FAMILIES) - {PACKING_KEY}
         if unknown:
-            raise ValueError(f"params.levels.{lvl}: unknown famil(ies) {sorted(unknown)}; allowed {list(FAMILIES)}")
+            raise ValueError(f"params.levels.{lvl}: unknown famil(ies) {sorted(unknown)}; allowed {list(FAMILIES)} "
+                             f"and {PACKING_KEY!r}")
         out["levels"][lvl] = {fam: validate_family(lvl, fam, fam_blocks[fam]) for fam in FAMILIES}
+        if PACKING_KEY in fam_blocks:
+            method = fam_blocks[PACKING_KEY]
+            if method not in METHODS:
+                raise ValueError(f"params.levels.{lvl}.{PACKING_KEY} = {method!r}: allowed {list(METHODS)}")
+            if method != DEFAULT_METHOD:
+                out["levels"][lvl][PACKING_KEY] = method
     return out
 
 
@@ -163,10 +178,17 @@ def load(params=None, level: str | None = None) -> tuple[dict, str]:
     return validate(doc, level), source
 
 
+def packing_method(level_block: dict) -> str:
+    """The packing generator a validated level block names (:data:`PACKING_KEY`; absent: ``"poisson"``)."""
+    return level_block.get(PACKING_KEY, DEFAULT_METHOD)
+
+
 def params_hash(level_block: dict) -> str:
-    """sha256 of one level's family blocks (sorted keys): identifies the numbers used. An optional field at
-    its default (:data:`OPTIONAL_FIELDS`) is left out, so a block hashes the same with or without it (and as
-    it did before the field existed)."""
+    """sha256 of one level's family blocks and packing generator (sorted keys): identifies the numbers used.
+    An optional field at its default (:data:`OPTIONAL_FIELDS`, the default generator) is left out, so a block
+    hashes the same with or without it (and as it did before the field existed)."""
+    if level_block.get(PACKING_KEY) == DEFAULT_METHOD:
+        level_block = {k: v for k, v in level_block.items() if k != PACKING_KEY}
     level_block = {fam: ({k: v for k, v in blk.items() if not (k in OPTIONAL_FIELDS and v == OPTIONAL_FIELDS[k])}
                          if isinstance(blk, dict) else blk) for fam, blk in level_block.items()}
     text = json.dumps(level_block, sort_keys=True)

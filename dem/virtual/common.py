@@ -10,7 +10,7 @@ from ..bonds import MODE_NAMES
 from ..engine import Simulation
 from ..model import build_model
 from ..mechanisms import family_kind, grain_factor_families
-from ..params import FAMILIES, family_table
+from ..params import FAMILIES, family_table, packing_method
 
 MM = 1e-3
 
@@ -18,7 +18,8 @@ MM = 1e-3
 def make_simulation(layout, level_params: dict, resolution: str, seed: int, grain_model: str = "clump",
                     box_mm=None, radius_scale: float = 1.0, alpha: float | None = None, timestep: str | None = None,
                     inertia_scale: float = 1.0):
-    model = build_model(layout, resolution, seed, grain_model, box_mm=box_mm, radius_scale=radius_scale)
+    model = build_model(layout, resolution, seed, grain_model, box_mm=box_mm, radius_scale=radius_scale,
+                        packing=packing_method(level_params))
     kw = {"timestep": timestep, "inertia_scale": inertia_scale}
     if alpha is not None:
         kw["alpha"] = alpha
