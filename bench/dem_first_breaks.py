@@ -150,7 +150,9 @@ def analyse(rec, n_first: int) -> dict:
     from dem.model import build_model
     layout = get_layout("matrix")
     spec = layout.specimen
-    model = build_model(layout, rec.resolution, rec.seed)
+    # the generator the record's level named (dem.packing.METHODS; records before the choice: poisson)
+    packing = (rec.extra.get("model") or {}).get("packing", "poisson")
+    model = build_model(layout, rec.resolution, rec.seed, packing=packing)
     cp = _match_bonds(model)
     rm = model.mean_radius / MM
     r = model.r / MM
@@ -262,7 +264,8 @@ def main(argv=None) -> int:
     c.add_argument("dir")
     c.add_argument("--hash", default="", help="params_hash prefix of the set to read (default: the only one)")
     c.add_argument("--packing", choices=("shipped", "stratified"), default="shipped",
-                   help="the packing the records were run on: stratified for bench/dem_stratified_bends.py's")
+                   help="stratified: the records are bench/dem_stratified_bends.py's (its jittered start); records "
+                        "of a level with a packing field are read on their own generator")
     for p_ in (r, c):
         p_.add_argument("--level", default="coarse")
         p_.add_argument("--first", type=int, default=5)

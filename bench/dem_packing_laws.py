@@ -1,7 +1,7 @@
 """Matrix-bar TRS over packings for each packing generator and matrix bond law (the packing-scatter table).
 
     PYTHONPATH=. python bench/dem_packing_laws.py [--packing stratified] [--laws brittle,softening,plateau]
-        [--seeds 0-7] [--level coarse] [--cache DIR] [--out bench/dem_packing_laws.json]
+        [--seeds 0-7] [--level coarse] [--cache DIR] [--out bench/dem_packing_laws.json] [--from-cache]
 
 For each law, the bends ``dtrs run matrix --solver dem --seed N`` (N in ``--seeds``) on the shipped parameter
 file's level with its packing generator set to ``--packing`` (``levels.<level>.packing``, dem.packing.METHODS)
@@ -15,7 +15,10 @@ G_F is the upper bound the lab's data allow, the value the earlier law studies u
 Packing statistics), so the rows compare with theirs. Strengths and moduli stay the shipped ones: the table
 measures the scatter between packings (CV), not the calibrated mean. The records go to ``--cache`` (a rerun
 resumes there: the run cache key holds the parameter block, packing generator included, and the code hash).
-All seeds run in one process so that numba compiles once. Writes (merges into) one JSON document: per law the
+All seeds run in one process so that numba compiles once. ``--from-cache`` runs nothing: it reads the records
+of ``--seeds`` that ``--cache`` holds for each law (the matrix bar's bends at the level with the law's
+params_hash, whatever code made them: name that code's commit with ``--commit``) and writes the entry over
+those it found (``seeds_missing`` names the others), for a table written before every bend is done. Writes (merges into) one JSON document: per law the
 per-seed TRS and pin-travel modulus, mean, sample CV; the commit, the command and the date.
 """
 
@@ -64,24 +67,41 @@ def main(argv=None) -> int:
     ap.add_argument("--level", default="coarse")
     ap.add_argument("--cache", default=None)
     ap.add_argument("--out", default=str(Path(__file__).with_name("dem_packing_laws.json")))
+    ap.add_argument("--from-cache", action="store_true")
+    ap.add_argument("--commit", default=None, help="the commit that made the records (default: HEAD)")
     a = ap.parse_args(argv)
+    if a.from_cache and a.cache is None:
+        ap.error("--from-cache needs --cache DIR")
     lo, hi = (int(s) for s in a.seeds.split("-"))
     laws = a.laws.split(",")
     for law in laws:
         if law not in LAWS:
             raise SystemExit(f"--laws: {law!r} unknown; allowed {list(LAWS)}")
-    from cases import atomic_write_text, get_layout
+    from cases import ResultRecord, atomic_write_text, get_layout
     from dem import params as P
     from dem.api import run
     layout = get_layout("matrix")
     out = Path(a.out)
     for law in laws:
         doc = params_for(a.level, a.packing, law)
-        rows = []
+        rows, missing = [], []
+        found = {}
+        if a.from_cache:
+            want = P.params_hash(doc["levels"][a.level])
+            for path in sorted(Path(a.cache).glob("bend-*.json")):
+                rec = ResultRecord.load(path)
+                if rec.case == layout.label and rec.resolution == a.level and rec.params_hash == want:
+                    found[rec.seed] = rec
         for sd in range(lo, hi + 1):
             t = time.time()
-            rec = run(layout, test="bend", resolution=a.level, seed=sd, params=doc, progress=False, vtk=False,
-                      cache_dir=a.cache)
+            if a.from_cache:
+                if sd not in found:
+                    missing.append(sd)
+                    continue
+                rec = found[sd]
+            else:
+                rec = run(layout, test="bend", resolution=a.level, seed=sd, params=doc, progress=False, vtk=False,
+                          cache_dir=a.cache)
             rows.append({"seed": sd, "trs_mpa": rec.trs_mpa, "e_app_pin_travel_gpa": rec.extra["e_app_pin_travel_gpa"],
                          "params_hash": rec.params_hash, "wall_s": rec.wall_s})
             print(f"{a.packing} {law} seed {sd}: TRS {rec.trs_mpa:.1f} MPa, E_app "
@@ -89,11 +109,11 @@ def main(argv=None) -> int:
         trs = [r["trs_mpa"] for r in rows]
         e = [r["e_app_pin_travel_gpa"] for r in rows]
         entry = {"packing": a.packing, "law": law, "level": a.level, "matrix_changes": LAWS[law],
-                 "params_hash": P.params_hash(doc["levels"][a.level]), "rows": rows,
+                 "params_hash": P.params_hash(doc["levels"][a.level]), "rows": rows, "seeds_missing": missing,
                  "trs_mean_mpa": statistics.fmean(trs), "trs_cv": statistics.stdev(trs) / statistics.fmean(trs),
                  "trs_min_mpa": min(trs), "trs_max_mpa": max(trs),
                  "e_app_mean_gpa": statistics.fmean(e), "e_app_cv": statistics.stdev(e) / statistics.fmean(e),
-                 "commit": _commit(), "command": " ".join(sys.argv),
+                 "commit": a.commit or _commit(), "command": " ".join(sys.argv),
                  "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
         print(f"{a.packing} {law}: TRS mean {entry['trs_mean_mpa']:.1f} MPa, CV {100 * entry['trs_cv']:.1f} % "
               f"({entry['trs_min_mpa']:.0f} / {entry['trs_max_mpa']:.0f}); E_app CV {100 * entry['e_app_cv']:.1f} %",

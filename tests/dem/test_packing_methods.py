@@ -59,7 +59,8 @@ def test_bad_packing_name_names_field_value_and_allowed():
         build_model(None, "coarse", seed=0, box_mm=(2.0, 1.0), packing="hex")
     doc, _ = P.load(None)
     doc["levels"]["coarse"]["packing"] = "hex"
-    with pytest.raises(ValueError, match=r"params\.levels\.coarse\.packing = 'hex': allowed \['poisson', 'stratified'\]"):
+    with pytest.raises(ValueError,
+                       match=r"params\.levels\.coarse\.packing = 'hex': allowed \['poisson', 'stratified'\]"):
         P.validate(doc)
 
 
