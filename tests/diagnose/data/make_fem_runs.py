@@ -31,23 +31,23 @@ from compare.diagnose.screen import SCREEN_GRID  # noqa: E402
 #: a half-size bar (15 x 3 mm, span 12.5 mm): the same physics and mesh sizes at a quarter of the cost
 SPECIMEN = Specimen(length_mm=15.0, height_mm=3.0, span_mm=12.5, pin_radius_mm=1.25, thickness_mm=12.0)
 #: the planted tests' cases (docs/diagnosis.md, "Tests"): seeds used nowhere else; chosen so that the mechanisms'
-#: signatures differ: two grain sizes (550, 380 um: the size law acts on 380), grains within 0.5 mm of the tensile
+#: signatures differ: two grain sizes (550, 700 um: the size law acts on 700), grains within 0.5 mm of the tensile
 #: face and none, touching grains (gap 0.05 mm, flats facing) near the face and away from it, a sparse and a dense
 #: case. "matrix" is not a row: its stiffness is the fixture-compliance reference of stiff_matrix's stiffness rows.
 CASES = {
     "r25-550": lambda: G.random(conc_pct=25, size_um=550, seed=19201, specimen=SPECIMEN, name="r25-550"),
     "r50-550": lambda: G.random(conc_pct=50, size_um=550, seed=19202, specimen=SPECIMEN, name="r50-550"),
-    "r25-380": lambda: G.random(conc_pct=25, size_um=380, seed=19203, specimen=SPECIMEN, name="r25-380"),
-    "mix-550-380": lambda: G.mixed({550.0: 5, 380.0: 10}, seed=19204, specimen=SPECIMEN, name="mix-550-380"),
     "row-face": lambda: G.rows(n_rows=1, count=5, size_um=550, edge_mm=0.4, specimen=SPECIMEN, name="row-face"),
-    "row-face-380": lambda: G.rows(n_rows=1, count=7, size_um=380, edge_mm=0.3, specimen=SPECIMEN,
-                                   name="row-face-380"),
     "rows-deep": lambda: G.rows(n_rows=2, count=10, size_um=550, edge_mm=0.9, v_pitch_mm=1.2, specimen=SPECIMEN,
                                 name="rows-deep"),
     "cluster-face": lambda: G.rows(n_rows=1, count=4, size_um=550, edge_mm=0.4, h_pitch_mm=0.6, angle_deg=30,
                                    grain_gap_mm=0.02, specimen=SPECIMEN, name="cluster-face"),
     "cluster-deep": lambda: G.rows(n_rows=2, count=8, size_um=550, edge_mm=0.85, v_pitch_mm=0.66, h_pitch_mm=0.6,
                                    angle_deg=30, grain_gap_mm=0.02, specimen=SPECIMEN, name="cluster-deep"),
+    # grains above the size law's reference (550 um): the size signature
+    "r35-700": lambda: G.random(conc_pct=35, size_um=700, seed=19206, specimen=SPECIMEN, name="r35-700"),
+    "r20-700": lambda: G.random(conc_pct=20, size_um=700, seed=19207, specimen=SPECIMEN, name="r20-700"),
+    "mix-700-550": lambda: G.mixed({700.0: 4, 550.0: 6}, seed=19208, specimen=SPECIMEN, name="mix-700-550"),
     "sparse": lambda: G.random(count=3, size_um=550, seed=19205, specimen=SPECIMEN, name="sparse"),
     "matrix": lambda: G.matrix(specimen=SPECIMEN, name="matrix"),
 }
