@@ -48,6 +48,9 @@ CASES = {
     "r35-700": lambda: G.random(conc_pct=35, size_um=700, seed=19206, specimen=SPECIMEN, name="r35-700"),
     "r20-700": lambda: G.random(conc_pct=20, size_um=700, seed=19207, specimen=SPECIMEN, name="r20-700"),
     "mix-700-550": lambda: G.mixed({700.0: 4, 550.0: 6}, seed=19208, specimen=SPECIMEN, name="mix-700-550"),
+    "row-face-700": lambda: G.rows(n_rows=1, count=5, size_um=700, edge_mm=0.45, specimen=SPECIMEN,
+                                   name="row-face-700"),
+    "row-700": lambda: G.rows(n_rows=1, count=5, size_um=700, edge_mm=0.9, specimen=SPECIMEN, name="row-700"),
     "sparse": lambda: G.random(count=3, size_um=550, seed=19205, specimen=SPECIMEN, name="sparse"),
     "matrix": lambda: G.matrix(specimen=SPECIMEN, name="matrix"),
 }
