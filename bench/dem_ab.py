@@ -25,6 +25,7 @@ import json
 import os
 import platform
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -35,6 +36,22 @@ BLOCK = {"coarse": 2000, "default": 500, "fine": 150}
 #: the state compared at the end, bit for bit
 STATE = ("x", "v", "th", "w", "f", "tq", "pb_fs", "pb_m", "pb_kap", "c_fs", "pb_ok", "cb_ok", "brk_step", "brk_mode",
          "released", "cfs", "wforce", "cx", "cv", "cw")
+
+
+def commit_of(root: str) -> str:
+    """The checkout's commit (short hash), with "+dirty" when tracked files under dem/ differ from it."""
+    def git(*a):
+        return subprocess.run(["git", "-C", root, *a], capture_output=True, text=True).stdout.strip()
+    head = git("rev-parse", "--short", "HEAD") or "unknown"
+    return head + ("+dirty" if git("status", "--porcelain", "--untracked-files=no", "--", "dem") else "")
+
+
+def provenance(args) -> dict:
+    """What both checkouts were, for the JSON (docs/speed.md's A/B table reads these fields)."""
+    return {"base_root": os.path.abspath(args.base_root), "base_commit": commit_of(args.base_root),
+            "this_commit": commit_of(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "machine": {"cpus": os.cpu_count(), "platform": platform.platform()}}
 
 
 def main(argv=None):
@@ -113,9 +130,7 @@ def main(argv=None):
         print(f"{name}:{res:8s} threads={args.threads} n={row['n_particles']}  this/base {ratio:.3f} (median of "
               f"{args.rounds})  min {row['min_this_us']:.1f} / {row['min_base_us']:.1f} us a step  "
               f"states equal: {same}", flush=True)
-    out = {"benchmark": "dem step A/B, interleaved in one process", "base_root": os.path.abspath(args.base_root),
-           "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-           "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+    out = {"benchmark": "dem step A/B, interleaved in one process", **provenance(args), "threads": args.threads,
            "loadavg_1_5_15_start": load_start, "loadavg_1_5_15_end": os.getloadavg(), "rows": rows}
     atomic_write_text(args.out, json.dumps(out, indent=1))
     shutil.rmtree(tmp, ignore_errors=True)
@@ -146,9 +161,8 @@ def _bends(args, tmp):
             and recs["base"].force_n == recs["this"].force_n)
     ratios = [a / b for a, b in zip(walls["this"], walls["base"])]
     import numpy as np
-    out = {"benchmark": "dem whole bends A/B, alternated in one process", "base_root": os.path.abspath(args.base_root),
-           "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "case": name, "resolution": res,
-           "threads": args.threads, "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+    out = {"benchmark": "dem whole bends A/B, alternated in one process", **provenance(args), "case": name,
+           "resolution": res, "threads": args.threads,
            "base_wall_s": walls["base"], "this_wall_s": walls["this"],
            "median_ratio_this_over_base": float(np.median(ratios)), "records_equal": bool(same),
            "trs_mpa": recs["this"].trs_mpa, "steps": recs["this"].extra["steps"]}

@@ -97,64 +97,68 @@ def advance_reference(nsteps, dt, alpha, step0, half_skin, p, st, con, walls, cl
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
     walls.wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
-    x = p.x
-    v = p.v
-    th = p.th
-    w = p.w
-    f = p.f
-    tq = p.tq
-    inv_m = p.inv_m
-    inv_i = p.inv_i
-    active = p.active
-    x_ref = p.x_ref
-    wgeo = walls.wgeo
-    wvel = walls.wvel
-    wforce = walls.wforce
-    wsum = walls.wsum
+    x, v, th, w, f, tq = p.x, p.v, p.th, p.w, p.f, p.tq
     half_dt = 0.5 * dt
-    nw = walls.wtype.shape[0]
-    wold = np.empty((nw, 2))
+    wold = np.empty((walls.wtype.shape[0], 2))
     lim2 = half_skin * half_skin
     has_clumps = cl.cx.shape[0] > 0
     # first half kick and drift of step 0 (forces f, tq are those of the current state)
-    acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, False)
+    acc[0] += kick_drift(v, w, x, th, f, tq, p.inv_m, p.inv_i, p.active, alpha, half_dt, dt, False)
     if has_clumps:
         acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
         drift_clumps(cl, x, v, w, dt)
     for s in range(nsteps):
-        for wl in range(nw):
-            wgeo[wl, G_X] += dt * wvel[wl, 0]
-            wgeo[wl, G_Y] += dt * wvel[wl, 1]
-            wold[wl, 0] = wforce[wl, 0]
-            wold[wl, 1] = wforce[wl, 1]
+        move_walls(walls, wold, dt)
         compute_forces(p, st, con, walls, ref, table, dt, step0 + s)
-        for wl in range(nw):
-            wsum[wl, 0] += wforce[wl, 0]
-            wsum[wl, 1] += wforce[wl, 1]
-            # trapezoidal work of the wall on the particles: -(reaction) . v_wall dt
-            acc[1] -= 0.5 * ((wold[wl, 0] + wforce[wl, 0]) * wvel[wl, 0]
-                             + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
-        last = s == nsteps - 1
-        if not last and (s & 15) == 15:
-            for q in range(x.shape[0]):
-                d2 = (x[q, 0] - x_ref[q, 0]) ** 2 + (x[q, 1] - x_ref[q, 1]) ** 2
-                if not (d2 <= lim2):
-                    last = True
-                    break
+        add_wall_sums(walls, wold, dt, acc)
+        last = s == nsteps - 1 or ((s & 15) == 15 and moved_past(x, p.x_ref, lim2))
         if last:
             # second half kick only: the state is left on-step (x_n, v_n)
-            acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
+            acc[0] += kick_particles(v, w, f, tq, p.inv_m, p.inv_i, p.active, alpha, half_dt)
             if has_clumps:
                 acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
                 place_clump_members(cl, x, v, w)
             return s + 1
         # second half kick of this step, first half kick and drift of the next, in one pass
-        acc[0] += kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, True)
+        acc[0] += kick_drift(v, w, x, th, f, tq, p.inv_m, p.inv_i, p.active, alpha, half_dt, dt, True)
         if has_clumps:
             acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
             acc[0] += kick_clumps(cl, x, f, tq, alpha, half_dt)
             drift_clumps(cl, x, v, w, dt)
     return nsteps
+
+
+@njit(cache=True)
+def move_walls(walls, wold, dt):
+    """Drift the walls by dt at their velocities (m/s) and keep their reactions in wold (for the work)."""
+    for wl in range(walls.wtype.shape[0]):
+        walls.wgeo[wl, G_X] += dt * walls.wvel[wl, 0]
+        walls.wgeo[wl, G_Y] += dt * walls.wvel[wl, 1]
+        wold[wl, 0] = walls.wforce[wl, 0]
+        wold[wl, 1] = walls.wforce[wl, 1]
+
+
+@njit(cache=True)
+def add_wall_sums(walls, wold, dt, acc):
+    """walls.wsum += this step's reactions; acc[1] -= the walls' trapezoidal work on the particles over the step,
+    -(reaction) . v_wall dt with the reaction averaged over the step's ends (J per m), wall by wall."""
+    wforce = walls.wforce
+    wvel = walls.wvel
+    for wl in range(walls.wtype.shape[0]):
+        walls.wsum[wl, 0] += wforce[wl, 0]
+        walls.wsum[wl, 1] += wforce[wl, 1]
+        acc[1] -= 0.5 * ((wold[wl, 0] + wforce[wl, 0]) * wvel[wl, 0]
+                         + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
+
+
+@njit(cache=True)
+def moved_past(x, x_ref, lim2):
+    """Whether some particle has moved more than sqrt(lim2) (m) from x_ref (the Verlet-list check)."""
+    for q in range(x.shape[0]):
+        d2 = (x[q, 0] - x_ref[q, 0]) ** 2 + (x[q, 1] - x_ref[q, 1]) ** 2
+        if not (d2 <= lim2):
+            return True
+    return False
 
 
 def _kick_drift(v, w, x, th, f, tq, inv_m, inv_i, active, alpha, half_dt, dt, two_kicks):
@@ -228,20 +232,9 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr, p, bonds, st, con, walls,
 
     acc[0] += damping work, acc[1] += work done by the walls on the particles (J per m);
     walls.wsum += the walls' reactions summed over the steps (for chunk-averaged forces)."""
-    x = p.x
-    v = p.v
-    th = p.th
-    w = p.w
-    f = p.f
-    tq = p.tq
-    inv_m = p.inv_m
-    inv_i = p.inv_i
-    active = p.active
-    x_ref = p.x_ref
-    wgeo = walls.wgeo
-    wvel = walls.wvel
+    x, v, th, w, f, tq = p.x, p.v, p.th, p.w, p.f, p.tq
+    inv_m, inv_i, active = p.inv_m, p.inv_i, p.active
     wforce = walls.wforce
-    wsum = walls.wsum
     half_dt = 0.5 * dt
     n = x.shape[0]
     nw = walls.wtype.shape[0]
@@ -282,19 +275,9 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr, p, bonds, st, con, walls,
     if par:
         take_copies(0, thr, p, st, con, g)
     for s in range(nsteps):
-        for wl in range(nw):
-            wgeo[wl, G_X] += dt * wvel[wl, 0]
-            wgeo[wl, G_Y] += dt * wvel[wl, 1]
-            wold[wl, 0] = wforce[wl, 0]
-            wold[wl, 1] = wforce[wl, 1]
+        move_walls(walls, wold, dt)
         # the Verlet-list check on this step's positions (the forces do not move them)
-        last = s == nsteps - 1
-        if not last and (s & 15) == 15:
-            for q in range(n):
-                d2 = (x[q, 0] - x_ref[q, 0]) ** 2 + (x[q, 1] - x_ref[q, 1]) ** 2
-                if not (d2 <= lim2):
-                    last = True
-                    break
+        last = s == nsteps - 1 or ((s & 15) == 15 and moved_past(x, p.x_ref, lim2))
         if par:
             # forces, walls and the particles' kick in one parallel region (dem.owned)
             rb = s & 1
@@ -331,7 +314,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr, p, bonds, st, con, walls,
             if has_contacts:
                 contact_pass(p, con, table, dt, wk.cft)
                 add_contact_rows(con.ci, con.cj, wk.cft, wk.fc, wk.tc, f, tq)
-            wall_forces(x, p.r, walls.wtype, wgeo, walls.wkn, walls.wptr, walls.widx, f, wforce)
+            wall_forces(x, p.r, walls.wtype, walls.wgeo, walls.wkn, walls.wptr, walls.widx, f, wforce)
             if last:
                 # second half kick only: the state is left on-step (x_n, v_n)
                 acc[0] += kick_particles(v, w, f, tq, inv_m, inv_i, active, alpha, half_dt)
@@ -340,12 +323,7 @@ def advance(nsteps, dt, alpha, step0, half_skin, nthr, p, bonds, st, con, walls,
                 kick_drift_flat(wk.v1, wk.x1, wk.f1, wk.inv_m2, wk.active2, alpha, half_dt, dt, wk.eb2)
                 kick_drift_flat(w, th, tq, inv_i, active, alpha, half_dt, dt, wk.eb1)
                 acc[0] += (sum4(wk.eb2) + sum4(wk.eb1)) * half_dt
-        for wl in range(nw):
-            wsum[wl, 0] += wforce[wl, 0]
-            wsum[wl, 1] += wforce[wl, 1]
-            # trapezoidal work of the wall on the particles: -(reaction) . v_wall dt
-            acc[1] -= 0.5 * ((wold[wl, 0] + wforce[wl, 0]) * wvel[wl, 0]
-                             + (wold[wl, 1] + wforce[wl, 1]) * wvel[wl, 1]) * dt
+        add_wall_sums(walls, wold, dt, acc)
         if has_clumps and not par:
             if last:
                 acc[0] += kick_clumps_in(all_clumps, cl, x, f, tq, alpha, half_dt)
