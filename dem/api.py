@@ -44,7 +44,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=No
     :data:`dem.calibrate.DEFAULT_PACKINGS`);
     ``workers`` / ``scheduler``: the independent runs on a dask LocalCluster of that many processes or on
     the cluster at that address (the same numbers as one process); ``softening``: the matrix bonds soften
-    with the lab-derived fracture energy (docs/dem-softening.md; False: brittle)."""
+    with the lab-derived fracture energy (docs/model-dem.md; False: brittle)."""
     from .calibrate import calibrate as _calibrate
     return _calibrate(out_path, resolutions=resolutions, progress=progress, start_from=start_from,
                       cache_dir="default" if cache else None, only=only, fit_ucs=fit_ucs, packings=packings,

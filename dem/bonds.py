@@ -16,7 +16,7 @@ Every bonded pair (A, B) carries two springs in parallel:
   tau_max = |F_s| / A >= tau_c (shear).
 
 A parallel bond with a fracture energy G_f > 0 (``pb_fracture_energy_j_m2``) softens instead of breaking
-(docs/dem-softening.md): its failure index phi = max(sigma_max / sigma_c, tau_max / tau_c), taken on the
+(docs/model-dem.md): its failure index phi = max(sigma_max / sigma_c, tau_max / tau_c), taken on the
 undamaged ("effective") forces, sets the history kappa = max phi; past kappa = 1 its forces are the effective
 ones times s = 1 - D = (mu_f - kappa) / (kappa (mu_f - 1)) (the normal force only in tension), which is linear
 softening in opening from sigma_c at delta_0 = sigma_c / k_n to zero at delta_f = 2 G_f / sigma_c, with
@@ -26,7 +26,7 @@ mu_f <= 1 (G_f = 0, or longer than 2 E_pb G_f / sigma_c^2: the law would snap ba
 With a plateau fraction psi > 0 (``pb_plateau_fraction``) the same energy G_f is spent partly at constant
 stress: s = 1 / kappa (the force stays at its peak) up to mu_y = 1 + psi (mu_f - 1) / 2, then linear
 softening to rupture at mu_e = mu_y + (1 - psi) (mu_f - 1); psi = 1 is elastic-perfectly-plastic in loading
-up to a limit opening, then a break (docs/dem-softening.md, "The plateau").
+up to a limit opening, then a break (docs/model-dem.md, "The plateau").
 
 The normal part uses the total separation gap = d - d0 with d0 the distance at
 bonding time (the packing state is stress free); the shear force and the
@@ -154,7 +154,7 @@ def pair_kinematics(xa, ya, xb, yb, vxa, vya, vxb, vyb, wa, wb, ra, rb, dt):
 def pb_ductility(gf, knb, sigma_c):
     """mu_f = delta_f / delta_0 = 2 G_f k_n / sigma_c^2 of a parallel bond (dimensionless): its opening at
     rupture delta_f = 2 G_f / sigma_c over its opening at the peak delta_0 = sigma_c / k_n (k_n = E_pb / (r_A +
-    r_B), N/m^3; G_f J/m^2; sigma_c Pa). mu_f <= 1: no softening branch (brittle; docs/dem-softening.md)."""
+    r_B), N/m^3; G_f J/m^2; sigma_c Pa). mu_f <= 1: no softening branch (brittle; docs/model-dem.md)."""
     return 2.0 * gf * knb / (sigma_c * sigma_c)
 
 
@@ -266,13 +266,13 @@ def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
             pbfs = fsp
             pbm = mp
         else:
-            # softening (docs/dem-softening.md): damage history kappa = max failure index
+            # softening (docs/model-dem.md): damage history kappa = max failure index
             phi_n = sig / pbsig
             phi_s = tau / pbtau
             phi = max(phi_n, phi_s)
             if phi > kap:
                 kap = phi
-            # the plateau (docs/dem-softening.md): s = 1 / kappa up to mu_y, rupture at mu_e; psi = 0: (1, mu_f)
+            # the plateau (docs/model-dem.md): s = 1 / kappa up to mu_y, rupture at mu_e; psi = 0: (1, mu_f)
             muy, mue = pb_plateau_limits(muf, pbpsi)
             s_old = pb_secant_plateau(kap0, muy, mue)
             # the effective energy damage acts on: shear, moment, and the normal spring in tension only (a

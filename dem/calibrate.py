@@ -291,7 +291,7 @@ def solve_scale(measure, s0: float, target: float, tol: float, max_iter: int, lo
 
 
 def matrix_fracture_energy_j_m2(targets: dict = TARGETS) -> float:
-    """The matrix bonds' fracture energy G_f (J/m^2), from the lab's matrix bend alone (docs/dem-softening.md):
+    """The matrix bonds' fracture energy G_f (J/m^2), from the lab's matrix bend alone (docs/model-dem.md):
     G_f = TRS^2 S / (18 E) = TRS eps_TRS S / 18, the elastic energy the lab's bar holds at its peak per unit of
     its cross-section b h (W = F^2 / (2 k), F = 2 TRS b h^2 / (3 S), k = 48 E I / S^3, I = b h^3 / 12), with
     eps_TRS = TRS / E = 8.1 % the lab's strain at rupture and S = 25 mm its span. The lab's bar breaks at its

@@ -26,10 +26,10 @@ Fields of every family (SI):
 ``cb_tensile_pa``           contact-bond normal strength, as a stress over 2 r_min t  [Pa] (0: no contact bond)
 ``cb_shear_pa``             contact-bond shear strength, as a stress over 2 r_min t  [Pa]
 ``pb_fracture_energy_j_m2`` G_f, energy per crack area the parallel bond dissipates as it softens
-                            [J/m^2] (optional, default 0: brittle, PC2004's law; dem.bonds, docs/dem-softening.md)
+                            [J/m^2] (optional, default 0: brittle, PC2004's law; dem.bonds, docs/model-dem.md)
 ``pb_plateau_fraction``     psi, the part of G_f (beyond the elastic energy) the softening bond spends at constant
                             stress before its linear softening, 0-1 (optional, default 0: linear softening from
-                            the peak; 1: a plateau to a limit opening, then a break; docs/dem-softening.md)
+                            the peak; 1: a plateau to a limit opening, then a break; docs/model-dem.md)
 ==========================  =============================================================
 
 ``density_kg_m3`` is required for ``matrix`` and ``diamond`` (particle families).

@@ -50,18 +50,27 @@ def dem_step() -> list[str]:
         ["level", "threads", "discs", "bonds", "us a step", "M bond-steps/s (median)"], rows)
 
 
-def dem_ab() -> list[str]:
+def dem_ab(newest: int = 3) -> list[str]:
+    """The newest ``newest`` step A/B files (bench/dem_ab*.json, by the date each wrote), the others named."""
+    files = []
+    for path in sorted((ROOT / "bench").glob("dem_ab*.json")):
+        d = json.loads(path.read_text())
+        if d.get("benchmark", "").startswith("dem step A/B"):
+            files.append((d["date_utc"], path.name, d))
+    files.sort(reverse=True)
     rows = []
-    for name in ("dem_ab.json", "dem_ab_1thread.json"):
-        d = load(name)
+    for date, name, d in files[:newest]:
+        change = f"{d.get('base_commit', '?')} -> {d.get('this_commit', '?')}"
         for r in d["rows"]:
-            rows.append([f"`{name}`", r["case"], r["resolution"], r["threads"], f"{min(r['base_us_per_step']):.1f}",
-                         f"{min(r['this_us_per_step']):.1f}", f"{r['median_ratio_this_over_base']:.3f}",
-                         "yes" if r["states_equal"] else "NO"])
-    return ["**DEM A/B of the last kernel change** (`bench/dem_ab.py`: blocks of steps of two checkouts "
-            "interleaved in one process; this / base):", ""] + table(
-        ["file", "case", "level", "threads", "base us/step (best)", "this us/step (best)", "median ratio",
-         "states equal"], rows)
+            rows.append([f"`{name}`", date[:16], change, r["case"], r["resolution"], r["threads"],
+                         f"{min(r['base_us_per_step']):.1f}", f"{min(r['this_us_per_step']):.1f}",
+                         f"{r['median_ratio_this_over_base']:.3f}", "yes" if r["states_equal"] else "NO"])
+    older = ", ".join(f"`{name}`" for _, name, _ in files[newest:])
+    return ["**DEM A/B of the newest kernel changes** (`bench/dem_ab.py`: blocks of steps of two checkouts "
+            "interleaved in one process; this / base; `?` where the file predates the commit fields):", ""] + table(
+        ["file", "date (UTC)", "base -> this", "case", "level", "threads", "base us/step (best)",
+         "this us/step (best)", "median ratio", "states equal"], rows) + (
+        ["", f"Older A/B files: {older}."] if older else [])
 
 
 def fem_bend() -> list[str]:

@@ -31,7 +31,7 @@ def _violent(seed=3, params="starting"):
         # mu_f = 2 G_f k_n / sigma_c^2 about 4 for a coarse bond: a long softening branch (dem.bonds.bond_law)
         doc["levels"]["coarse"]["matrix"]["pb_fracture_energy_j_m2"] = 1e5
     if params == "plateau":
-        # ... spent on a plateau at the strength, then a break (docs/dem-softening.md)
+        # ... spent on a plateau at the strength, then a break (docs/model-dem.md)
         doc["levels"]["coarse"]["matrix"]["pb_plateau_fraction"] = 1.0
     sim = make_simulation(get_layout("verify-30-40-c50"), doc["levels"]["coarse"], "coarse", 0)
     spec = get_layout("verify-30-40-c50").specimen

@@ -1,4 +1,4 @@
-"""The softening parallel bond (dem.bonds.bond_law; docs/dem-softening.md) against its closed form.
+"""The softening parallel bond (dem.bonds.bond_law; docs/model-dem.md) against its closed form.
 
 A bond with fracture energy G_f, strength sigma_c and normal stiffness per area k_n = E_pb / (r_A + r_B) is
 linear up to the opening delta_0 = sigma_c / k_n, then softens linearly to zero stress at delta_f = 2 G_f /
@@ -116,7 +116,7 @@ def test_a_bond_longer_than_the_snapback_limit_breaks_at_its_peak():
 
 
 def _plateau_closed(xs, r, psi):
-    """Normal force per m of the bond with plateau fraction psi against its opening (docs/dem-softening.md):
+    """Normal force per m of the bond with plateau fraction psi against its opening (docs/model-dem.md):
     k_n A x up to delta_0, sigma_c A up to delta_y = delta_0 mu_y, then linear to zero at delta_e = delta_0 mu_e,
     mu_y = 1 + psi (mu_f - 1) / 2, mu_e = mu_y + (1 - psi) (mu_f - 1), mu_f = 2 G_f k_n / sigma_c^2."""
     kn = E_PB / (2.0 * r)
