@@ -61,6 +61,7 @@ C_CBSIG = TABLE_COLUMNS.index("cb_tensile_pa")
 C_CBTAU = TABLE_COLUMNS.index("cb_shear_pa")
 C_PBGF = TABLE_COLUMNS.index("pb_fracture_energy_j_m2")
 C_PBPSI = TABLE_COLUMNS.index("pb_plateau_fraction")
+C_SER = TABLE_COLUMNS.index("series_stiffness")
 
 # break modes
 MODE_NONE, MODE_PB_TENSION, MODE_PB_SHEAR, MODE_CB_TENSION, MODE_CB_SHEAR = 0, 1, 2, 3, 4
@@ -74,6 +75,32 @@ def contact_stiffness(ra, rb, e_c, kn_ks):
     """Linear contact stiffnesses (N/m): k_n = E_c 2 r_min t / (r_A + r_B), k_s = k_n / ratio."""
     kn = e_c * 2.0 * min(ra, rb) / (ra + rb)
     return kn, kn / kn_ks
+
+
+@njit(cache=True, inline="always")
+def series_modulus(e, e_dia, series, ra, rb, fa, fb):
+    """The modulus (Pa) the stiffness laws (:func:`contact_stiffness`, :func:`parallel_bond_geometry`) take for a
+    pair with ends of particle families fa, fb (0 matrix, 1 diamond), of a family whose series_stiffness is
+    ``series``. Where it is 1 and the ends differ, the two halves act in series, each over its own radius with
+    its own material's modulus (two rods in series, 1 / k = L_1 / (E_1 A) + L_2 / (E_2 A)):
+
+        E' / (r_A + r_B) = 1 / (r_m / E + r_d / E_dia),
+
+    r_m, r_d the matrix and diamond discs' radii, E this family's modulus, E_dia the diamond family's. Else E.
+    Scalars only, so the contact loops call it per pair (dem.contacts._contact_pass)."""
+    if series == 0.0 or fa == fb:
+        return e
+    rm = ra if fa == 0 else rb
+    rd = rb if fa == 0 else ra
+    return (ra + rb) / (rm / e + rd / e_dia)
+
+
+@njit(cache=True, inline="always")
+def pair_moduli(table, f, ra, rb, fa, fb):
+    """(E_c, E_pb) of a pair of family f whose ends have particle families fa, fb (:func:`series_modulus`)."""
+    ser = table[f, C_SER]
+    return (series_modulus(table[f, C_EC], table[1, C_EC], ser, ra, rb, fa, fb),
+            series_modulus(table[f, C_PBE], table[1, C_PBE], ser, ra, rb, fa, fb))
 
 
 @njit(cache=True)
@@ -307,7 +334,7 @@ def bond_law(d, nx, ny, dus, dth, ra, rb, d0, kn, knb,
 
 # ----------------------------------------------------------------- kernel over all bonds
 @njit(cache=True)
-def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, table, dt, step, st):
+def bond_update(b, x, v, w, r, pfam, bi, bj, bfam, bd0, table, dt, step, st):
     """Update bond b's state ``st`` (dem.bundles.BondState) by :func:`bond_law` (break what fails); return
     (F_x, F_y on j, torque on i, torque on j). The stiffnesses by the one-bond entry points (the expressions of
     :func:`bond_constants`)."""
@@ -316,9 +343,9 @@ def bond_update(b, x, v, w, r, bi, bj, bfam, bd0, table, dt, step, st):
     ra = r[i]
     rb = r[j]
     f = bfam[b]
-    kn, ks = contact_stiffness(ra, rb, table[f, C_EC], table[f, C_KNKS])
-    area, inertia, rad, knb, ksb = parallel_bond_geometry(ra, rb, table[f, C_LAM], table[f, C_PBE],
-                                                          table[f, C_PBKNKS])
+    ec, epb = pair_moduli(table, f, ra, rb, pfam[i], pfam[j])
+    kn, ks = contact_stiffness(ra, rb, ec, table[f, C_KNKS])
+    area, inertia, rad, knb, ksb = parallel_bond_geometry(ra, rb, table[f, C_LAM], epb, table[f, C_PBKNKS])
     pb0 = st.pb_ok[b] == 1
     cb0 = st.cb_ok[b] == 1
     d, nx, ny, dus, dth = pair_kinematics(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1],
@@ -361,14 +388,14 @@ def store_bond(st, b, cfs_n, pb0, cb0, pb_n, cb_n, pbfs, pbm, kap, mode, rel_cb,
 
 
 @njit(cache=True, parallel=True)
-def bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
+def bond_forces(x, v, w, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table, dt, step,
                 bforce, btorque, brk_step, brk_mode, brk_xy, released):
     """All bonds in parallel; bforce[b] is the force on bj[b] (minus it on bi[b]),
     btorque[b] the torques on bi[b], bj[b]. ``released[b]`` accumulates the spring
     energy lost when a bond part softens or breaks (J per m). Particles then :func:`gather`."""
     st = BondState(pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, brk_step, brk_mode, brk_xy, released)
     for b in prange(bi.shape[0]):
-        fx, fy, ti, tj = bond_update(b, x, v, w, r, bi, bj, bfam, bd0, table, dt, step, st)
+        fx, fy, ti, tj = bond_update(b, x, v, w, r, pfam, bi, bj, bfam, bd0, table, dt, step, st)
         bforce[b, 0] = fx
         bforce[b, 1] = fy
         btorque[b, 0] = ti
@@ -376,7 +403,7 @@ def bond_forces(x, v, w, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap
 
 
 @njit(cache=True)
-def bond_strain_energy(x, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table):
+def bond_strain_energy(x, r, pfam, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_kap, c_fs, table):
     """Elastic energy stored in all bonds (J per m of thickness); a softened parallel bond holds the
     fraction s = 1 - D (:func:`pb_secant_plateau`) of its effective energy, its normal spring in compression whole."""
     e = 0.0
@@ -386,12 +413,13 @@ def bond_strain_energy(x, r, bi, bj, bfam, bd0, pb_ok, cb_ok, pb_fs, pb_m, pb_ka
         f = bfam[b]
         d = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2)
         gap = d - bd0[b]
-        kn, ks = contact_stiffness(r[i], r[j], table[f, C_EC], table[f, C_KNKS])
+        ec, epb = pair_moduli(table, f, r[i], r[j], pfam[i], pfam[j])
+        kn, ks = contact_stiffness(r[i], r[j], ec, table[f, C_KNKS])
         if cb_ok[b] == 1 or gap < 0.0:
             e += 0.5 * kn * gap * gap
         e += 0.5 * c_fs[b] ** 2 / ks
         if pb_ok[b] == 1:
-            area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[f, C_LAM], table[f, C_PBE],
+            area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[f, C_LAM], epb,
                                                                   table[f, C_PBKNKS])
             e_n = 0.5 * knb * area * gap * gap
             e_sm = 0.5 * pb_fs[b] ** 2 / (ksb * area) + 0.5 * pb_m[b] ** 2 / (knb * inertia)
@@ -472,7 +500,7 @@ def twin(pyfunc):
 
 
 @njit(cache=True)
-def bond_constants(r, bi, bj, bfam, bd0, table):
+def bond_constants(r, pfam, bi, bj, bfam, bd0, table):
     """Per-bond constants (nb, 3): d0, k_n of the contact (N/m), k_n of the parallel bond (N/m^3),
     made by the same expressions as :func:`bond_update` (so everything derived is bit-identical).
 
@@ -484,9 +512,9 @@ def bond_constants(r, bi, bj, bfam, bd0, table):
         i = bi[b]
         j = bj[b]
         f = bfam[b]
-        kn, ks = contact_stiffness(r[i], r[j], table[f, C_EC], table[f, C_KNKS])
-        area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[f, C_LAM], table[f, C_PBE],
-                                                              table[f, C_PBKNKS])
+        ec, epb = pair_moduli(table, f, r[i], r[j], pfam[i], pfam[j])
+        kn, ks = contact_stiffness(r[i], r[j], ec, table[f, C_KNKS])
+        area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[f, C_LAM], epb, table[f, C_PBKNKS])
         out[b, K_D0] = bd0[b]
         out[b, K_KN] = kn
         out[b, K_KNB] = knb

@@ -23,7 +23,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .bonds import C_EC, C_KNKS, C_MU, contact_force, contact_stiffness, pair_kinematics, twin
+from .bonds import (C_EC, C_KNKS, C_MU, C_SER, contact_force, contact_stiffness, pair_kinematics, series_modulus,
+                    twin)
 from .bundles import G_NX, G_NY, G_R, G_X, G_Y, R_FX, R_FY, R_TA, R_TB
 
 WALL_CIRCLE, WALL_PLANE = 0, 1
@@ -169,7 +170,8 @@ def contact_update(k, x, v, w, r, pfam, ci, cj, cfs, table, dt):
                                           v[j, 0], v[j, 1], w[i], w[j], ra, rb, dt)
     gap = d - ra - rb
     f = pair_family(pfam[i], pfam[j])
-    kn, ks = contact_stiffness(ra, rb, table[f, C_EC], table[f, C_KNKS])
+    ec = series_modulus(table[f, C_EC], table[1, C_EC], table[f, C_SER], ra, rb, pfam[i], pfam[j])
+    kn, ks = contact_stiffness(ra, rb, ec, table[f, C_KNKS])
     fn, fs, slipped = contact_force(kn, ks, table[f, C_MU], gap, cfs[k], dus, False)
     cfs[k] = fs
     return -fn * nx - fs * ny, -fn * ny + fs * nx, -fs * ra, -fs * rb
@@ -196,7 +198,8 @@ def contact_strain_energy(x, r, pfam, ci, cj, cfs, table):
         gap = d - r[i] - r[j]
         if gap < 0.0:
             f = pair_family(pfam[i], pfam[j])
-            kn, ks = contact_stiffness(r[i], r[j], table[f, C_EC], table[f, C_KNKS])
+            ec = series_modulus(table[f, C_EC], table[1, C_EC], table[f, C_SER], r[i], r[j], pfam[i], pfam[j])
+            kn, ks = contact_stiffness(r[i], r[j], ec, table[f, C_KNKS])
             e += 0.5 * kn * gap * gap + 0.5 * cfs[k] ** 2 / ks
     return e
 
@@ -298,8 +301,9 @@ def _contact_pass(p, con, table, dt, cft):
         i = ci[k]
         j = cj[k]
         f = pair_family(pfam[i], pfam[j])
+        ec = series_modulus(table[f, C_EC], table[1, C_EC], table[f, C_SER], r[i], r[j], pfam[i], pfam[j])
         fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1],
-                                         w[i], w[j], r[i], r[j], dt, table[f, C_EC], table[f, C_KNKS],
+                                         w[i], w[j], r[i], r[j], dt, ec, table[f, C_KNKS],
                                          table[f, C_MU], cfs[k])
         cfs[k] = fs
         cft[k, R_FX] = fx

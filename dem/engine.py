@@ -121,7 +121,7 @@ class Simulation:
         # narrow index copies (32-bit indices, 8-bit families: less memory traffic per bond), unsigned:
         # numba wraps a signed index round (i < 0 -> i + n) at every access, an unsigned one it does not
         # (the one-thread bond pass 141-148 -> 127 us on the coarse segment)
-        self.bk = bond_constants(self.r, self.bi, self.bj, self.bfam, self.bd0, self.table)
+        self.bk = bond_constants(self.r, self.pfam, self.bi, self.bj, self.bfam, self.bd0, self.table)
         self._bi32 = self.bi.astype(np.uint32)
         self._bj32 = self.bj.astype(np.uint32)
         self._bfam8 = self.bfam.astype(np.uint8)
@@ -174,7 +174,7 @@ class Simulation:
         self._rebuild(margin=self.skin)
         # time
         self.timestep_rule = timestep
-        self.dt_pfc = float(critical_timestep(self.r, self.m, self.mom_i, self.body, self.c_m, self.c_i,
+        self.dt_pfc = float(critical_timestep(self.r, self.pfam, self.m, self.mom_i, self.body, self.c_m, self.c_i,
                                               self.bi, self.bj, self.bfam, self.table))
         self.spectral = None
         if timestep == "pfc":
@@ -435,7 +435,7 @@ class Simulation:
                                     self.c_i))
 
     def strain_energy(self) -> float:
-        e = bond_strain_energy(self.x, self.r, self.bi, self.bj, self.bfam, self.bd0, self.pb_ok, self.cb_ok,
+        e = bond_strain_energy(self.x, self.r, self.pfam, self.bi, self.bj, self.bfam, self.bd0, self.pb_ok, self.cb_ok,
                                self.pb_fs, self.pb_m, self.pb_kap, self.c_fs, self.table)
         e += contact_strain_energy(self.x, self.r, self.pfam, self.ci, self.cj, self.cfs, self.table)
         e += wall_strain_energy(self.x, self.r, self.wtype, self.wgeo, self.wkn, self.wptr, self.widx)

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .bonds import (C_EC, C_KNKS, C_LAM, C_PBE, C_PBKNKS, bond_forces, bond_pass, contact_stiffness, gather,
+from .bonds import (C_KNKS, C_LAM, C_PBKNKS, bond_forces, bond_pass, contact_stiffness, gather, pair_moduli,
                     parallel_bond_geometry, twin)
 from .bundles import G_X, G_Y, R_FX, R_FY, R_TA, R_TB, Copies, Work
 from .contacts import contact_forces, contact_pass, wall_forces
@@ -48,7 +48,7 @@ def compute_forces(p, st, con, walls, ref, table, dt, step):
     gathers its own (no write races)."""
     x = p.x
     n = x.shape[0]
-    bond_forces(x, p.v, p.w, p.r, ref.bi, ref.bj, ref.bfam, ref.bd0, st.pb_ok, st.cb_ok, st.pb_fs, st.pb_m,
+    bond_forces(x, p.v, p.w, p.r, p.pfam, ref.bi, ref.bj, ref.bfam, ref.bd0, st.pb_ok, st.cb_ok, st.pb_fs, st.pb_m,
                 st.pb_kap, st.c_fs, table, dt, step, ref.bforce, ref.btorque, st.brk_step, st.brk_mode, st.brk_xy,
                 st.released)
     gather(n, ref.bptr, ref.bpair, ref.bside, ref.bforce, ref.btorque, p.f, p.tq, False)   # assigns: no zeroing
@@ -383,7 +383,7 @@ def kinetic_energy(v, w, m, mom_i, active, cv, cw, c_m, c_i):
 
 
 @njit(cache=True)
-def critical_timestep(r, m, mom_i, body, c_m, c_i, bi, bj, bfam, table):
+def critical_timestep(r, pfam, m, mom_i, body, c_m, c_i, bi, bj, bfam, table):
     """PFC estimate min(sqrt(m / k_t), sqrt(I / k_r)) over free particles and clumps (s).
 
     k_t = sum over bonds of max(k_n + k_n_pb A, k_s + k_s_pb A);
@@ -397,9 +397,9 @@ def critical_timestep(r, m, mom_i, body, c_m, c_i, bi, bj, bfam, table):
         i = bi[b]
         j = bj[b]
         fm = bfam[b]
-        kn, ks = contact_stiffness(r[i], r[j], table[fm, C_EC], table[fm, C_KNKS])
-        area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[fm, C_LAM], table[fm, C_PBE],
-                                                              table[fm, C_PBKNKS])
+        ec, epb = pair_moduli(table, fm, r[i], r[j], pfam[i], pfam[j])
+        kn, ks = contact_stiffness(r[i], r[j], ec, table[fm, C_KNKS])
+        area, inertia, rad, knb, ksb = parallel_bond_geometry(r[i], r[j], table[fm, C_LAM], epb, table[fm, C_PBKNKS])
         k_t = max(kn + knb * area, ks + ksb * area)
         kt[i] += k_t
         kt[j] += k_t

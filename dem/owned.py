@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .bonds import C_EC, C_KNKS, C_MU, bond_pass, copy_bond
+from .bonds import C_EC, C_KNKS, C_MU, C_SER, bond_pass, copy_bond, series_modulus
 from .bundles import ADD_I, ADD_J, CROSSING, W_FX, W_FY, W_TOUCH, WRITE, bond_slice
 from .contacts import contact_law, pair_family, wall_overlap
 from .kick import (add_clear_flat, drift_clumps_in, kick2_clumps_in, kick_clumps_in, kick_drift_flat, kick_range,
@@ -212,15 +212,16 @@ def _thread_step(t, nthr, last, dt, alpha, half_dt, step, rb, p, bonds, st, con,
         i = ci[k]
         j = cj[k]
         fm = pair_family(pfam[i], pfam[j])
+        ec = series_modulus(table[fm, C_EC], table[1, C_EC], table[fm, C_SER], r[i], r[j], pfam[i], pfam[j])
         if fl & CROSSING:
             fx, fy, ta, tb, fs = contact_law(gx[rb, i, 0], gx[rb, i, 1], gx[rb, j, 0], gx[rb, j, 1],
                                              gv[rb, i, 0], gv[rb, i, 1], gv[rb, j, 0], gv[rb, j, 1],
-                                             gw[rb, i], gw[rb, j], r[i], r[j], dt, table[fm, C_EC],
+                                             gw[rb, i], gw[rb, j], r[i], r[j], dt, ec,
                                              table[fm, C_KNKS], table[fm, C_MU], g_cfs[rb, k])
         else:
             fx, fy, ta, tb, fs = contact_law(x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1],
                                              v[j, 0], v[j, 1], w[i], w[j], r[i], r[j], dt,
-                                             table[fm, C_EC], table[fm, C_KNKS], table[fm, C_MU], cfs[k])
+                                             ec, table[fm, C_KNKS], table[fm, C_MU], cfs[k])
         if fl & WRITE:
             cfs[k] = fs
             if fl & CROSSING:

@@ -30,6 +30,11 @@ Fields of every family (SI):
 ``pb_plateau_fraction``     psi, the part of G_f (beyond the elastic energy) the softening bond spends at constant
                             stress before its linear softening, 0-1 (optional, default 0: linear softening from
                             the peak; 1: a plateau to a limit opening, then a break; docs/model-dem.md)
+``series_stiffness``        boundary family only, 0 or 1 (optional, default 0): 1 gives a diamond/matrix pair the
+                            stiffness of its two halves in series, each over its own radius with its own material's
+                            modulus, k_n = 1 / (r_m / E + r_d / E_diamond) per area, E this family's modulus and
+                            E_diamond the diamond family's (contact and parallel bond alike); 0: k_n = E / (r_A + r_B),
+                            the pair's whole length at this family's modulus (docs/model-dem.md, "Boundary stiffness")
 ==========================  =============================================================
 
 ``density_kg_m3`` is required for ``matrix`` and ``diamond`` (particle families).
@@ -58,11 +63,11 @@ FAMILY_INDEX = {name: k for k, name in enumerate(FAMILIES)}
 BOND_FIELDS = (
     "contact_modulus_pa", "contact_kn_ks", "friction",
     "pb_modulus_pa", "pb_kn_ks", "pb_radius_multiplier", "pb_tensile_pa", "pb_shear_pa",
-    "cb_tensile_pa", "cb_shear_pa", "pb_fracture_energy_j_m2", "pb_plateau_fraction",
+    "cb_tensile_pa", "cb_shear_pa", "pb_fracture_energy_j_m2", "pb_plateau_fraction", "series_stiffness",
 )
 #: fields a family block may leave out, with the value it then takes (0 J/m^2: the brittle parallel bond, so
 #: the files written before the softening law read as they did)
-OPTIONAL_FIELDS = {"pb_fracture_energy_j_m2": 0.0, "pb_plateau_fraction": 0.0}
+OPTIONAL_FIELDS = {"pb_fracture_energy_j_m2": 0.0, "pb_plateau_fraction": 0.0, "series_stiffness": 0.0}
 PARTICLE_FAMILIES = ("matrix", "diamond")
 DEFAULT_PATH = Path(__file__).with_name("params") / "default.json"
 
@@ -113,7 +118,10 @@ def validate_family(level: str, family: str, block) -> dict:
         value = block[name]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ValueError(f"{where}.{name} = {value!r}: must be a finite number")
-        if name in _NONNEGATIVE:
+        if name == "series_stiffness":
+            if value not in (0, 1) or (value and family != "boundary"):
+                raise ValueError(f"{where}.{name} = {value!r}: allowed 0 or 1, and 1 only on the boundary family")
+        elif name in _NONNEGATIVE:
             if value < 0 or value > _AT_MOST.get(name, math.inf):
                 raise ValueError(f"{where}.{name} = {value!r}: allowed >= 0"
                                  + (f" and <= {_AT_MOST[name]}" if name in _AT_MOST else ""))

@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from .bonds import C_EC, C_KNKS, C_LAM, C_PBKNKS, K_KN, K_KNB, bond_constants
+from .bonds import C_EC, C_KNKS, C_LAM, C_PBKNKS, C_SER, K_KN, K_KNB, bond_constants
 
 
 def _pair_rows(x, r, i, j, kn, ks, kr):
@@ -67,10 +67,11 @@ def _pair_rows(x, r, i, j, kn, ks, kr):
     return rows.ravel(), cols.ravel(), ke.ravel()
 
 
-def bond_springs(r, bi, bj, bfam, table):
+def bond_springs(r, bi, bj, bfam, table, pfam=None):
     """(K_n, K_s, K_r) of every bond: contact plus parallel bond. The two stiffnesses that need a division
     come from :func:`dem.bonds.bond_constants`, the kernel's own per-bond constants."""
-    bk = bond_constants(r, bi, bj, bfam, np.zeros(len(bi)), table)
+    pfam = np.zeros(len(r), np.int64) if pfam is None else np.asarray(pfam, np.int64)
+    bk = bond_constants(r, pfam, bi, bj, bfam, np.zeros(len(bi)), table)
     kn, knb = bk[:, K_KN], bk[:, K_KNB]
     fam = table[bfam]
     rad = fam[:, C_LAM] * np.minimum(r[bi], r[bj])
@@ -84,7 +85,14 @@ def contact_springs(r, pfam, ci, cj, table):
     :func:`dem.contacts.pair_family` does (the discs' family if they share it, else the boundary)."""
     ra, rb = r[ci], r[cj]
     fam = table[np.where(pfam[ci] == pfam[cj], pfam[ci], 2)]
-    kn = fam[:, C_EC] * 2.0 * np.minimum(ra, rb) / (ra + rb)
+    ec = fam[:, C_EC]
+    mixed = (pfam[ci] != pfam[cj]) & (fam[:, C_SER] != 0.0)
+    if mixed.any():
+        # dem.bonds.series_modulus, on arrays
+        rm = np.where(pfam[ci] == 0, ra, rb)
+        rd = np.where(pfam[ci] == 0, rb, ra)
+        ec = np.where(mixed, (ra + rb) / (rm / ec + rd / table[1, C_EC]), ec)
+    kn = ec * 2.0 * np.minimum(ra, rb) / (ra + rb)
     return kn, kn / fam[:, C_KNKS], np.zeros_like(kn)
 
 
@@ -95,7 +103,7 @@ def spectral_timestep(x, r, m, mom_i, body, clump_x, c_m, c_i, bi, bj, bfam, tab
     body[p] = clump index or -1; clumps move rigidly with mass c_m and polar moment c_i about clump_x.
     Returns {"dt_limit_s", "omega_max_rad_s", "omega_springs_rad_s", "wall_shift_rad2_s2", "dofs"}."""
     n = len(r)
-    kn, ks, kr = bond_springs(r, bi, bj, bfam, table)
+    kn, ks, kr = bond_springs(r, bi, bj, bfam, table, pfam)
     pi, pj = np.asarray(bi, np.int64), np.asarray(bj, np.int64)
     if ci is not None and len(ci):
         ckn, cks, ckr = contact_springs(r, pfam, ci, cj, table)

@@ -58,7 +58,7 @@ def test_pair_kinematics_rigid_rotation_has_no_shear():
 def _one_bond(row, gap=0.0):
     x = np.array([[0.0, 0.0], [2 * R + gap, 0.0]])
     table = np.zeros((3, len(TABLE_COLUMNS)))
-    table[0] = row
+    table[0, :len(row)] = row
     arrays = dict(v=np.zeros((2, 2)), w=np.zeros(2), r=np.array([R, R]), bi=np.array([0]), bj=np.array([1]),
                   bfam=np.array([0]), bd0=np.array([2 * R]), pb_ok=np.array([1], np.uint8),
                   cb_ok=np.array([1 if row[8] > 0 else 0], np.uint8), pb_fs=np.zeros(1), pb_m=np.zeros(1),
@@ -70,7 +70,7 @@ def _one_bond(row, gap=0.0):
 
 
 def _call(x, table, a, dt, step):
-    bond_forces(x, a["v"], a["w"], a["r"], a["bi"], a["bj"], a["bfam"], a["bd0"], a["pb_ok"], a["cb_ok"], a["pb_fs"],
+    bond_forces(x, a["v"], a["w"], a["r"], a.get("pfam", np.zeros(2, np.int64)), a["bi"], a["bj"], a["bfam"], a["bd0"], a["pb_ok"], a["cb_ok"], a["pb_fs"],
                 a["pb_m"], a["pb_kap"], a["c_fs"], table, dt, step, a["bforce"], a["btorque"], a["brk_step"], a["brk_mode"],
                 a["brk_xy"], a["released"])
 
@@ -166,3 +166,47 @@ def test_broken_bond_still_acts_as_frictional_contact():
     x[1, 0] = 2 * R + 1e-8
     _call(x, table, a, 1e-9, 2)
     assert a["bforce"][0, 0] == 0.0
+
+
+def test_series_stiffness_gives_a_diamond_matrix_bond_its_two_halves_in_series():
+    """A boundary bond between a matrix disc (radius R, boundary modulus E) and a diamond disc (radius 2R,
+    diamond modulus E_d), pulled open by a small gap: with series_stiffness 1 its normal force is that of two
+    rods in series, 1 / k = R / (E A) + 2R / (E_d A) (A the bond's area 2 R t), for the parallel bond and the
+    contact alike; with 0 the whole length 3R at E. A matrix/matrix bond of the same family is unchanged."""
+    from dem.bonds import C_EC, C_PBE, C_SER
+    e, e_d, gap = 2e10, 1e12, 1e-9
+    x = np.array([[0.0, 0.0], [3 * R + gap, 0.0]])
+    forces = {}
+    for ser in (0.0, 1.0):
+        for fams in ((0, 1), (1, 0), (0, 0)):
+            table = np.zeros((3, len(TABLE_COLUMNS)))
+            table[2, :len(ROW)] = ROW
+            table[2, C_EC] = e
+            table[2, C_PBE] = e
+            table[1, C_EC] = table[1, C_PBE] = e_d
+            table[2, C_SER] = ser
+            a = _one_bond(ROW)[2]
+            a.update(r=np.array([R, 2 * R]) if fams[0] == 0 else np.array([2 * R, R]), bfam=np.array([2]),
+                     bd0=np.array([3 * R]), cb_ok=np.array([0], np.uint8), pfam=np.array(fams, np.int64))
+            if fams == (0, 0):
+                a["r"] = np.array([R, 2 * R])
+            _call(x, table, a, 1e-9, 0)
+            forces[ser, fams] = -a["bforce"][0, 0]
+    area = 2 * R
+    # the parallel bond carries the tension (an open contact carries none)
+    assert forces[0.0, (0, 1)] == pytest.approx(e / (3 * R) * area * gap, rel=1e-9)
+    k_series = 1.0 / (R / e + 2 * R / e_d)
+    assert forces[1.0, (0, 1)] == pytest.approx(k_series * area * gap, rel=1e-9)
+    assert forces[1.0, (1, 0)] == pytest.approx(forces[1.0, (0, 1)], rel=1e-12)
+    assert forces[1.0, (0, 0)] == forces[0.0, (0, 0)] == forces[0.0, (0, 1)]
+    assert forces[1.0, (0, 1)] / forces[0.0, (0, 1)] == pytest.approx(3 / (1 + 2 * e / e_d), rel=1e-9)
+
+
+@pytest.mark.parametrize("family, value", [("matrix", 1.0), ("boundary", 0.5)])
+def test_series_stiffness_only_0_or_1_and_only_on_the_boundary(family, value):
+    from dem import params as P
+    doc = P.load()[0]
+    doc["levels"]["coarse"][family]["series_stiffness"] = value
+    with pytest.raises(ValueError, match=rf"{family}\.series_stiffness = {value}: allowed 0 or 1, and 1 only on the "
+                                         r"boundary family"):
+        P.validate(doc)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dem.params import unbreakable
+from dem.params import TABLE_COLUMNS, unbreakable
 from dem import params as P
 from dem.engine import Simulation
 from dem.errors import DemInstabilityError
@@ -64,8 +64,9 @@ def test_critical_timestep_two_discs_closed_form():
     m = 8900 * np.pi * r**2
     mom = 0.5 * m * r**2
     row = [1e10, 1.0, 0.5, 2e10, 1.0, 1.0, 1, 1, 0, 0]
+    row += [0.0] * (len(TABLE_COLUMNS) - len(row))
     table = np.array([row, row, row], float)
-    dt = critical_timestep(r, m, mom, -np.ones(2, np.int64), np.zeros(0), np.zeros(0), np.array([0]), np.array([1]),
+    dt = critical_timestep(r, np.zeros(2, np.int64), m, mom, -np.ones(2, np.int64), np.zeros(0), np.zeros(0), np.array([0]), np.array([1]),
                            np.array([0]), table)
     kn = 1e10 * 2 * 1e-4 / 2e-4
     area, inertia = 2e-4, 2 / 3 * 1e-12

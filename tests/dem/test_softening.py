@@ -219,13 +219,13 @@ def test_strain_energy_of_a_softened_bond_is_its_secant_energy():
     forces = [0.0]
     for step, dx in enumerate(xs):
         x = np.array([[0.0, 0.0], [2 * r + dx, 0.0]])
-        bond_forces(x, a["v"], a["w"], a["r"], a["bi"], a["bj"], a["bfam"], a["bd0"], a["pb_ok"], a["cb_ok"],
+        bond_forces(x, a["v"], a["w"], a["r"], np.zeros(2, np.int64), a["bi"], a["bj"], a["bfam"], a["bd0"], a["pb_ok"], a["cb_ok"],
                     a["pb_fs"], a["pb_m"], a["pb_kap"], a["c_fs"], table, 1e-9, step, a["bforce"], a["btorque"],
                     a["brk_step"], a["brk_mode"], a["brk_xy"], a["released"])
         forces.append(-a["bforce"][0, 0])
     assert a["pb_ok"][0] == 1 and a["pb_kap"][0] > 1.0
     fn = -a["bforce"][0, 0]
-    e = bond_strain_energy(x, a["r"], a["bi"], a["bj"], a["bfam"], a["bd0"], a["pb_ok"], a["cb_ok"], a["pb_fs"],
+    e = bond_strain_energy(x, a["r"], np.zeros(2, np.int64), a["bi"], a["bj"], a["bfam"], a["bd0"], a["pb_ok"], a["cb_ok"], a["pb_fs"],
                            a["pb_m"], a["pb_kap"], a["c_fs"], table)
     assert e == pytest.approx(0.5 * fn * xs[-1], rel=1e-9)
     # work put in = stored + released (the trapezoid of the steps against the bookkeeping)

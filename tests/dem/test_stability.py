@@ -7,7 +7,7 @@ from dem import params as P
 from dem.engine import Simulation
 from dem.errors import DemInstabilityError
 from dem.model import build_model
-from dem.params import unbreakable
+from dem.params import TABLE_COLUMNS, unbreakable
 from dem.stability import bond_springs, spectral_timestep
 
 
@@ -22,6 +22,7 @@ def test_two_bonded_discs_closed_form():
     mom = 0.5 * m * r**2
     for kn_ks in (1.0, 2.5):                       # shear mode largest at 1, axial at 2.5
         row = [1e10, kn_ks, 0.5, 2e10, kn_ks, 1.0, 1, 1, 0, 0]
+        row += [0.0] * (len(TABLE_COLUMNS) - len(row))
         table = np.array([row, row, row], float)
         bi, bj, bf = np.array([0]), np.array([1]), np.array([0])
         Kn, Ks, Kr = (float(k[0]) for k in bond_springs(r, bi, bj, bf, table))
