@@ -9,6 +9,9 @@ stiffness is the least-squares slope of force against loading-pin travel over 10
 lab peak force (the record's window, read on a bar that cannot debond). Written: per seed k_matrix, k_case,
 their ratio, and the mean ratio with its standard error over packings. The perfectly bonded elastic FEM
 reference of the same layout is the FEM's (issue 18: DEM within 5 % of it on the packing mean).
+``--variants default,series`` runs the case once per variant of the boundary's stiffness rule (``series``:
+``series_stiffness`` 1 on the boundary family, dem.params; docs/model-dem.md, "Boundary stiffness") against one
+matrix run per packing (the matrix bar has no boundary pairs, so the rule does not change it).
 ``--softening`` gives the matrix the softening law's G_f first, as the calibration's moduli step does, so
 that its matrix runs are found in the calibration's run cache (the elastic numbers do not depend on G_f).
 """
@@ -19,6 +22,7 @@ import argparse
 import datetime as _dt
 import json
 import statistics
+import subprocess
 import sys
 from pathlib import Path
 
@@ -33,6 +37,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--params", default=None)
     ap.add_argument("--softening", action="store_true")
+    ap.add_argument("--variants", default="default", help="comma-separated: default (the file's rule), series")
     ap.add_argument("--out", default=str(Path(__file__).with_name("dem_elastic_ratio.json")))
     a = ap.parse_args(argv)
     from cases import atomic_write_text, get_layout
@@ -44,29 +49,61 @@ def main(argv=None) -> int:
     level = doc["levels"][a.level]
     if a.softening:
         level["matrix"]["pb_fracture_energy_j_m2"] = matrix_fracture_energy_j_m2()
-    elastic = {"format": P.FORMAT, "version": P.VERSION, "provenance": {},
-               "levels": {a.level: P.unbreakable_level(level)}}
+    variants = a.variants.split(",")
+    for v in variants:
+        if v not in ("default", "series"):
+            raise SystemExit(f"--variants: {v!r}; allowed default, series")
+
+    def elastic(variant):
+        lv = P.unbreakable_level(level)
+        if variant == "series":
+            lv["boundary"]["series_stiffness"] = 1.0
+        return {"format": P.FORMAT, "version": P.VERSION, "provenance": {}, "levels": {a.level: lv}}
+
+    def stiffness(name, sd, variant):
+        lay = get_layout(name)
+        rec = run(lay, test="bend", resolution=a.level, seed=sd, params=elastic(variant), progress=False, vtk=False,
+                  protocol=BendProtocol(max_travel_mm=0.8), cache_dir=default_cache_dir())
+        f_peak = lay.specimen.force_from_trs_n(LAB_TRS_MPA[name])
+        return pin_stiffness_elastic(rec, 0.1 * f_peak, 0.4 * f_peak)
+
     rows = []
     for sd in range(a.seeds):
-        row = {"seed": sd}
-        for name in ("matrix", a.case):
-            lay = get_layout(name)
-            rec = run(lay, test="bend", resolution=a.level, seed=sd, params=elastic, progress=False, vtk=False,
-                      protocol=BendProtocol(max_travel_mm=0.8), cache_dir=default_cache_dir())
-            f_peak = lay.specimen.force_from_trs_n(LAB_TRS_MPA[name])
-            row["k_matrix" if name == "matrix" else "k_case"] = pin_stiffness_elastic(rec, 0.1 * f_peak, 0.4 * f_peak)
-        row["ratio"] = row["k_case"] / row["k_matrix"]
+        row = {"seed": sd, "k_matrix": stiffness("matrix", sd, "default")}
+        for v in variants:
+            key = "" if v == "default" else f"_{v}"
+            row[f"k_case{key}"] = stiffness(a.case, sd, v)
+            row[f"ratio{key}"] = row[f"k_case{key}"] / row["k_matrix"]
         rows.append(row)
-        print(f"seed {sd}: k_matrix {row['k_matrix']:.1f}, k_{a.case} {row['k_case']:.1f} N/mm, ratio "
-              f"{row['ratio']:.4f}", flush=True)
-    ratios = [r["ratio"] for r in rows]
+        print(f"seed {sd}: k_matrix {row['k_matrix']:.1f} N/mm, " + ", ".join(
+            f"{v}: k_{a.case} {row['k_case' + ('' if v == 'default' else '_' + v)]:.1f} N/mm, ratio "
+            f"{row['ratio' + ('' if v == 'default' else '_' + v)]:.4f}" for v in variants), flush=True)
+    summary = {}
+    for v in variants:
+        key = "ratio" + ("" if v == "default" else f"_{v}")
+        ratios = [r[key] for r in rows]
+        summary[v] = {"ratio_mean": statistics.fmean(ratios),
+                      "ratio_standard_error": statistics.stdev(ratios) / len(ratios) ** 0.5 if len(ratios) > 1 else None}
+    # the perfectly bonded elastic FEM reference of the same layout (P2, conforming; tests/fem/test_elastic_verification.py)
+    from fem.bonded import bonded_gauge_stiffness
+    from fem.params import load as fem_load
+    fp = fem_load(None)[0]
+    ref = (bonded_gauge_stiffness(get_layout(a.case), fp, "coarse")["k_line_n_per_mm2"]
+           / bonded_gauge_stiffness(get_layout("matrix"), fp, "coarse")["k_line_n_per_mm2"])
+    for sm in summary.values():
+        sm["miss_vs_reference"] = sm["ratio_mean"] / ref - 1.0
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).resolve().parents[1]).stdout.strip()
     out = {"case": a.case, "level": a.level, "params": a.params or "shipped", "softening_gf": a.softening,
            "window": "10-40 % of each specimen's lab peak force, pin travel, unbreakable bonds",
-           "command": " ".join(sys.argv), "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-           "per_seed": rows, "ratio_mean": statistics.fmean(ratios),
-           "ratio_standard_error": statistics.stdev(ratios) / len(ratios) ** 0.5 if len(ratios) > 1 else None}
-    print(f"mean ratio {out['ratio_mean']:.4f}" + (f" +- {out['ratio_standard_error']:.4f}"
-                                                   if out["ratio_standard_error"] else ""))
+           "bonded_fem_reference_ratio": ref, "variants": summary, "per_seed": rows,
+           "command": " ".join(sys.argv), "commit": commit,
+           "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    print(f"bonded FEM reference ratio {ref:.4f}")
+    for v, sm in summary.items():
+        print(f"{v}: mean ratio {sm['ratio_mean']:.4f}" + (f" +- {sm['ratio_standard_error']:.4f}"
+                                                          if sm["ratio_standard_error"] else "")
+              + f", {100 * sm['miss_vs_reference']:+.1f} % from the reference")
     atomic_write_text(Path(a.out), json.dumps(out, indent=1) + "\n")
     return 0
 

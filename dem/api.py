@@ -32,7 +32,8 @@ COMPARE_PACKINGS = {"coarse": 3, "default": 3}
 
 
 def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=None, cache=True, only=None,
-              fit_ucs=False, packings=None, workers=None, scheduler=None, softening=True) -> dict:
+              fit_ucs=False, packings=None, workers=None, scheduler=None, softening=True,
+              series_boundary=False) -> dict:
     """Run the calibration (dem.calibrate) and write the parameter file to ``out_path``.
 
     Levels of an existing file at out_path that are not recalibrated are kept; ``start_from`` names one
@@ -44,11 +45,13 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, *, start_from=No
     :data:`dem.calibrate.DEFAULT_PACKINGS`);
     ``workers`` / ``scheduler``: the independent runs on a dask LocalCluster of that many processes or on
     the cluster at that address (the same numbers as one process); ``softening``: the matrix bonds soften
-    with the lab-derived fracture energy (docs/model-dem.md; False: brittle)."""
+    with the lab-derived fracture energy (docs/model-dem.md; False: brittle); ``series_boundary``: the boundary
+    pairs' two halves in series (docs/model-dem.md, "Boundary stiffness"; False: the whole length at the boundary
+    modulus)."""
     from .calibrate import calibrate as _calibrate
     return _calibrate(out_path, resolutions=resolutions, progress=progress, start_from=start_from,
                       cache_dir="default" if cache else None, only=only, fit_ucs=fit_ucs, packings=packings,
-                      workers=workers, scheduler=scheduler, softening=softening)
+                      workers=workers, scheduler=scheduler, softening=softening, series_boundary=series_boundary)
 
 
 def params_hash(params=None, resolution="coarse") -> str:
@@ -125,6 +128,9 @@ def add_cli_options(command: str, parser) -> list:
                 help="run only the diamond family's step (Table 2) on the levels --out holds"),
             add("--fit-ucs", action="store_true",
                 help="fit the matrix's tau_pb / sigma_pb to the lab's UCS / TRS (off: UCS reported)"),
+            add("--series-boundary", action="store_true",
+                help="give a diamond/matrix pair its two halves in series, each at its own material's modulus "
+                     "(boundary series_stiffness 1; off: the whole length at the boundary modulus)"),
             add("--no-cache", action="store_true",
                 help="do not keep finished runs (by default a rerun resumes from them)"),
             add("--packings", type=int, default=None, metavar="N",
@@ -154,6 +160,7 @@ def cli_options(command: str, args) -> dict:
     if command == "calibrate":
         return {"start_from": args.start_from, "cache": not args.no_cache,
                 "only": "diamond" if args.diamond_only else None, "fit_ucs": args.fit_ucs,
+                "series_boundary": args.series_boundary,
                 "packings": args.packings, "workers": args.workers, "scheduler": args.scheduler}
     return {}
 

@@ -322,8 +322,12 @@ def start_level(structure: str) -> dict:
 def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter: int = 5, progress: bool = True,
                     log=print, structure: str = "pb_only", start: dict | None = None,
                     start_label: str = "Table 4", fit_ucs: bool = False, packings: int = 1,
-                    softening: bool = True) -> tuple[dict, dict]:
+                    softening: bool = True, series_boundary: bool = False) -> tuple[dict, dict]:
     """Calibrate one level; returns (family blocks, history).
+
+    series_boundary: the boundary family's series_stiffness (dem.params; docs/model-dem.md, "Boundary
+    stiffness"): 1 gives a diamond/matrix pair its two halves in series; it is set before the first run,
+    so every step, the grit fit included, reads it.
 
     packings: the matrix bar's E and TRS (steps 1 and 2) are fitted on their mean over this many packings
     (seeds ``seed`` .. ``seed + packings - 1``); 1, a single packing, is what the shipped file used. At
@@ -342,9 +346,11 @@ def calibrate_level(level_name: str, seed: int = 0, tol: float = 0.02, max_iter:
     level["matrix"]["pb_fracture_energy_j_m2"] = matrix_fracture_energy_j_m2() if softening else 0.0
     for fam in ("boundary", "diamond"):
         level[fam]["pb_fracture_energy_j_m2"] = 0.0
+    level["boundary"]["series_stiffness"] = 1.0 if series_boundary else 0.0
     b_over_m = (level["boundary"]["pb_tensile_pa"] / level["matrix"]["pb_tensile_pa"]) if start is not None else 1.0
     from .engine import DEFAULT_TIMESTEP
     hist: dict = {"targets": TARGETS, "structure": structure, "start": start_label, "fit_ucs": fit_ucs,
+                  "series_boundary": series_boundary,
                   "matrix_fracture_energy_j_m2": level["matrix"]["pb_fracture_energy_j_m2"],
                   "matrix_fracture_energy_rule": ("TRS^2 S / (18 E) of the lab's matrix bend "
                                                   "(dem.calibrate.matrix_fracture_energy_j_m2)") if softening
@@ -647,7 +653,8 @@ DEFAULT_PACKINGS = {"coarse": 8, "default": 8, "fine": 1}
 def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, log=print,
               structure: str = "pb_only", start_from: str | None = None, cache_dir="default",
               only: str | None = None, fit_ucs: bool = False, packings: int | None = None,
-              workers: int | None = None, scheduler: str | None = None, softening: bool = True) -> dict:
+              workers: int | None = None, scheduler: str | None = None, softening: bool = True,
+              series_boundary: bool = False) -> dict:
     """Calibrate each level in ``resolutions`` and write the parameter file (atomically) to out_path.
 
     softening: the matrix bonds soften with the fracture energy :func:`matrix_fracture_energy_j_m2` (False:
@@ -731,7 +738,7 @@ def calibrate(out_path, resolutions=("coarse",), progress=True, seed: int = 0, l
             levels[lvl], history[lvl] = calibrate_level(
                 lvl, seed=seed, progress=progress, log=log, structure=structure, start=start,
                 start_label=f"level {start_from!r} of {out_path}" if start is not None else "Table 4",
-                fit_ucs=fit_ucs, packings=per_level[lvl], softening=softening)
+                fit_ucs=fit_ucs, packings=per_level[lvl], softening=softening, series_boundary=series_boundary)
             dates[lvl] = _dt.datetime.now(_dt.timezone.utc).isoformat()
     finally:
         _CACHE["dir"] = None

@@ -167,3 +167,19 @@ def test_calibrate_level_softens_the_matrix_only(monkeypatch):
     assert hist["matrix_fracture_energy_j_m2"] == C.matrix_fracture_energy_j_m2()
     brittle, _ = C.calibrate_level("coarse", log=lambda *a: None, softening=False)
     assert brittle["matrix"]["pb_fracture_energy_j_m2"] == 0.0
+
+
+def test_series_boundary_is_set_before_the_first_run_and_recorded(monkeypatch):
+    seen = []
+    _synthetic(monkeypatch, ratio_floor=0.0)
+    inner = C._mean_readings
+
+    def spy(level_name, level, seeds, progress):
+        seen.append(level["boundary"].get("series_stiffness"))
+        return inner(level_name, level, seeds, progress)
+    monkeypatch.setattr(C, "_mean_readings", spy)
+    level, hist = C.calibrate_level("coarse", log=lambda *a: None, series_boundary=True)
+    assert seen and set(seen) == {1.0}
+    assert level["boundary"]["series_stiffness"] == 1.0 and hist["series_boundary"] is True
+    plain, hist0 = C.calibrate_level("coarse", log=lambda *a: None)
+    assert plain["boundary"]["series_stiffness"] == 0.0 and hist0["series_boundary"] is False
