@@ -41,27 +41,27 @@ def _diagnose(stored, y, sigma, rng, gain=True):
 
 def test_stored_runs_sane(stored):
     assert not stored.errors, stored.errors
-    assert len(stored.cases) >= 4
+    assert len(stored.cases) >= 8
     assert stored.outside() is not None and stored.jitter_rel() is not None
     assert len(stored.surrogates()) >= 1
 
 
-#: planted mechanisms the pipeline does not yet find on these four cases, with what was measured
-#: (tests/diagnose/data/fem_runs.json; docs/diagnosis.md, "Tests"). Strict where the miss is a property of the
-#: cases (no effect, or one at the scatter): a pass turns the suite red. Not strict where the outcome sits at a
-#: threshold (an ambiguity or a gain near one half) and may flip with floating-point detail.
-STRICT = {"size_dependent_interface", "clustered_grains"}
+#: planted mechanisms the pipeline does not find on the twelve cases, with what was measured
+#: (tests/diagnose/data/fem_runs.json; docs/diagnosis.md, "Tests"). None is strict: each outcome sits at a
+#: threshold (an ambiguity bar, a gain near one half, a remaining-discrepancy p near alpha) and may flip with
+#: floating-point detail or another noise draw.
+STRICT: set[str] = set()
 KNOWN_MISSES: dict[str, str] = {
-    "thermal_residual": "named, but the held-out RMSE only 72.7 -> 71.6 MPa: with 3 rows per fold the selection "
-                        "names it in 2 of 4 folds",
-    "porous_halo": "ambiguous with shear_weak_interface, which fits best: their signatures on these cases "
-                   "(-12/-5/-0.3/-12 % against -10/-3/-0.3/-14 %) differ by less than the scatter",
-    "size_dependent_interface": "no effect on these cases (< 0.01 %): only the mix has other sizes, and its TRS is "
-                                "set by the matrix",
-    "shear_weak_interface": "ambiguous: porous_halo or shear_weak_interface or tensile_face_grains (which one "
-                            "scores best moves with the noise draw); held-out RMSE 83.5 -> 11.8 MPa",
-    "tensile_face_grains": "named, but the held-out RMSE only 75.5 -> 48.4 MPa (named in 2 of 4 folds)",
-    "clustered_grains": "its effect on these cases (+2.3, -0.8 %) is at the scatter: outside the catalogue",
+    "thermal_residual": "named in all 12 folds, but the held-out RMSE only 42.2 -> 22.2 MPa (0.525): the FEM's TRS "
+                        "is not monotone in the misfit strain (r50-550: -7.8 / -1.1 / -0.2 % at 0.0063 / 0.0095 / "
+                        "0.0126), so the three-node surrogate misses between its nodes",
+    "porous_halo": "ambiguous: shear_weak_interface or porous_halo (scores 0.88 / 0.87): on TRS rows both weaken "
+                   "every interface and their signatures differ by a few scatters only (noise-free mimic 10.9)",
+    "shear_weak_interface": "ambiguous: shear_weak_interface or porous_halo (noise-free mimic of halo 2.8); the "
+                            "held-out RMSE 151.9 -> 35.9 MPa",
+    "clustered_grains": "outside the catalogue: clustered_grains scores 0.84 (p = 0.005) but its fit leaves chi2 = "
+                        "21.4 on 11 dof (p = 0.03): the FEM's TRS is not monotone in the strength factor "
+                        "(cluster-face: -3.0 / -4.8 / -2.1 % at 0.05 / 0.2 / 0.5), a miss of 3 sigma on that row",
 }
 MECHANISMS = ["thermal_residual", "porous_halo", "size_dependent_interface", "shear_weak_interface", "stiff_matrix",
               "tensile_face_grains", "clustered_grains"]
@@ -78,7 +78,9 @@ def test_planted_mechanism_is_named_and_gain_halved(stored, mech):
     r = _diagnose(stored, y, sigma, rng)
     sel = r["sel"]
     rb, re_, folds, _ = r["gain"]
-    assert sel.cause == mech, (sel.verdict, [(c.name, round(c.score, 3), c.p_value) for c in sel.candidates])
+    # named, not "ambiguous: A or B" (an ambiguous selection carries its best-scoring member as cause)
+    assert sel.kind == "named" and sel.cause == mech, (sel.verdict, [(c.name, round(c.score, 3), c.p_value)
+                                                                     for c in sel.candidates])
     assert re_ <= 0.5 * rb, (rb, re_, folds)
 
 
