@@ -67,21 +67,50 @@ MECHANISMS = ["thermal_residual", "porous_halo", "size_dependent_interface", "sh
               "tensile_face_grains", "clustered_grains"]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("mech", [pytest.param(m, marks=pytest.mark.xfail(strict=m in STRICT, reason=KNOWN_MISSES[m]))
-                                  if m in KNOWN_MISSES else m for m in MECHANISMS])
-def test_planted_mechanism_is_named_and_gain_halved(stored, mech):
+#: the same planted data with each case's bend stiffness as a second row (a bend test measures both); the FEM's
+#: stiffness is a secant up to the first damage (fem/record.py), so it reads when damage starts. Held-out error:
+#: the RMS of (y - prediction) / baseline over the rows (the two quantities have different units)
+KNOWN_MISSES_WITH_STIFFNESS: dict[str, str] = {
+    "thermal_residual": "named in all 24 folds, held-out relative RMSE 2.98 -> 1.59 % (0.53): the TRS surrogate "
+                        "misses between its nodes, as on the TRS rows",
+    "shear_weak_interface": "outside the catalogue: shear_weak_interface scores 0.80 (p = 0.005), its fit leaves "
+                            "chi2 = 42 on 23 dof (p = 0.009): the FEM's stiffness is not monotone in the shear ratio "
+                            "(cluster-deep: -13.7 / -6.0 / -6.0 % at 0.1 / 0.3 / 0.55)",
+    "clustered_grains": "outside the catalogue: clustered_grains scores 0.92 (p = 0.005), its fit leaves chi2 = 38.8 "
+                        "on 23 dof (p = 0.02): the FEM's response is not monotone in the strength factor",
+}
+
+
+def _planted(stored, mech):
     truth = stored.hidden(mech)
     if truth is None or mech not in stored.surrogates():
         pytest.skip(f"fem_runs.json holds no complete runs of {mech} yet (make_fem_runs.py was cut short)")
     y, sigma, rng = _data(stored, truth, SEED + 10 * sorted(stored.data["hidden"]).index(mech))
     r = _diagnose(stored, y, sigma, rng)
     sel = r["sel"]
-    rb, re_, folds, _ = r["gain"]
     # named, not "ambiguous: A or B" (an ambiguous selection carries its best-scoring member as cause)
     assert sel.kind == "named" and sel.cause == mech, (sel.verdict, [(c.name, round(c.score, 3), c.p_value)
                                                                      for c in sel.candidates])
+    return y, r["gain"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mech", [pytest.param(m, marks=pytest.mark.xfail(strict=m in STRICT, reason=KNOWN_MISSES[m]))
+                                  if m in KNOWN_MISSES else m for m in MECHANISMS])
+def test_planted_mechanism_is_named_and_gain_halved(stored, mech):
+    _, (rb, re_, folds, _) = _planted(stored, mech)
     assert re_ <= 0.5 * rb, (rb, re_, folds)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mech", [pytest.param(m, marks=pytest.mark.xfail(reason=KNOWN_MISSES_WITH_STIFFNESS[m]))
+                                  if m in KNOWN_MISSES_WITH_STIFFNESS else m for m in MECHANISMS])
+def test_planted_mechanism_with_stiffness_rows(stored, mech):
+    st = stored.subset(quantities=("trs_mpa", "stiffness_n_per_mm"))
+    y, (_, _, folds, pred) = _planted(st, mech)
+    rel_b = np.sqrt(np.mean(((y - st.b) / st.b) ** 2))
+    rel_e = np.sqrt(np.mean(((y - pred) / st.b) ** 2))
+    assert rel_e <= 0.5 * rel_b, (rel_b, rel_e, folds)
 
 
 def test_noise_only_names_nothing(stored):
