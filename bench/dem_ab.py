@@ -65,6 +65,7 @@ def main(argv=None):
                          "each, their wall times and records compared (default file bench/dem_ab_bend.json)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    args.provenance = provenance(args)      # the commits as the run starts (not as it ends)
     here = os.path.dirname(os.path.abspath(__file__))
     args.out = args.out or os.path.join(here, "dem_ab_bend.json" if args.bend else "dem_ab.json")
     src = os.path.join(args.base_root, "dem")
@@ -130,7 +131,7 @@ def main(argv=None):
         print(f"{name}:{res:8s} threads={args.threads} n={row['n_particles']}  this/base {ratio:.3f} (median of "
               f"{args.rounds})  min {row['min_this_us']:.1f} / {row['min_base_us']:.1f} us a step  "
               f"states equal: {same}", flush=True)
-    out = {"benchmark": "dem step A/B, interleaved in one process", **provenance(args), "threads": args.threads,
+    out = {"benchmark": "dem step A/B, interleaved in one process", **args.provenance, "threads": args.threads,
            "loadavg_1_5_15_start": load_start, "loadavg_1_5_15_end": os.getloadavg(), "rows": rows}
     atomic_write_text(args.out, json.dumps(out, indent=1))
     shutil.rmtree(tmp, ignore_errors=True)
@@ -161,7 +162,7 @@ def _bends(args, tmp):
             and recs["base"].force_n == recs["this"].force_n)
     ratios = [a / b for a, b in zip(walls["this"], walls["base"])]
     import numpy as np
-    out = {"benchmark": "dem whole bends A/B, alternated in one process", **provenance(args), "case": name,
+    out = {"benchmark": "dem whole bends A/B, alternated in one process", **args.provenance, "case": name,
            "resolution": res, "threads": args.threads,
            "base_wall_s": walls["base"], "this_wall_s": walls["this"],
            "median_ratio_this_over_base": float(np.median(ratios)), "records_equal": bool(same),

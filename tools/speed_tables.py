@@ -61,15 +61,19 @@ def dem_ab(newest: int = 3) -> list[str]:
     rows = []
     for date, name, d in files[:newest]:
         change = f"{d.get('base_commit', '?')} -> {d.get('this_commit', '?')}"
+        la = d.get("loadavg_1_5_15_start")
+        load = "?" if la is None else f"{la[0]:.1f}"
         for r in d["rows"]:
             rows.append([f"`{name}`", date[:16], change, r["case"], r["resolution"], r["threads"],
                          f"{min(r['base_us_per_step']):.1f}", f"{min(r['this_us_per_step']):.1f}",
-                         f"{r['median_ratio_this_over_base']:.3f}", "yes" if r["states_equal"] else "NO"])
+                         f"{r['median_ratio_this_over_base']:.3f}", "yes" if r["states_equal"] else "NO",
+                         load])
     older = ", ".join(f"`{name}`" for _, name, _ in files[newest:])
     return ["**DEM A/B of the newest kernel changes** (`bench/dem_ab.py`: blocks of steps of two checkouts "
-            "interleaved in one process; this / base; `?` where the file predates the commit fields):", ""] + table(
+            "interleaved in one process; this / base; `?` where the file predates the commit fields; on this 2-core "
+            "machine a two-thread A/B above load 2 measures the scheduler more than the step):", ""] + table(
         ["file", "date (UTC)", "base -> this", "case", "level", "threads", "base us/step (best)",
-         "this us/step (best)", "median ratio", "states equal"], rows) + (
+         "this us/step (best)", "median ratio", "states equal", "load average"], rows) + (
         ["", f"Older A/B files: {older}."] if older else [])
 
 

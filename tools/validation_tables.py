@@ -76,8 +76,30 @@ def grit_packings() -> str:
     return "\n".join(head + rows + ["", "Lab: 70.5 N and 67.3 N, a ratio of 0.955 (Table 3)."])
 
 
+def elastic_ratio() -> str:
+    """The DEM's elastic stiffening by the grains against the bonded FEM reference (bench/dem_elastic_ratio.json)."""
+    path = ROOT / "bench" / "dem_elastic_ratio.json"
+    if not path.is_file():
+        return ""
+    d = json.loads(path.read_text())
+    if "variants" not in d:
+        return ""
+    rule = {"default": "whole length at the boundary modulus", "series": "halves in series (`series_stiffness` 1)"}
+    rows = [f"| {v} ({rule.get(v, v)}) | {len(d['per_seed'])} | {s['ratio_mean']:.4f} +- "
+            f"{s['ratio_standard_error'] or 0:.4f} | {d['bonded_fem_reference_ratio']:.4f} | "
+            f"{100 * s['miss_vs_reference']:+.1f} % |" for v, s in d["variants"].items()]
+    head = [f"### DEM elastic stiffening by the grains (`bench/dem_elastic_ratio.py`, commit {d.get('commit', '?')}, "
+            f"{d['date_utc'][:10]})", "",
+            f"`{d['case']}` over the matrix bar, {d['level']}, every bond unbreakable, the same packing for both, "
+            f"{d['window']}; reference: the perfectly bonded P2 FEM of the same layout (gauge). Target: within 5 % "
+            "on the packing mean.", "",
+            "| boundary stiffness | packings | ratio, mean +- s.e. | bonded FEM reference | miss |",
+            "|---|---|---|---|---|"]
+    return "\n".join(head + rows)
+
+
 def tables() -> str:
-    return "\n\n".join((dem_tables(), fem_table(), grit_packings()))
+    return "\n\n".join(t for t in (dem_tables(), fem_table(), grit_packings(), elastic_ratio()) if t)
 
 
 def main(argv=None) -> int:
