@@ -18,8 +18,9 @@ resumes there: the run cache key holds the parameter block, packing generator in
 All seeds run in one process so that numba compiles once. ``--from-cache`` runs nothing: it reads the records
 of ``--seeds`` that ``--cache`` holds for each law (the matrix bar's bends at the level with the law's
 params_hash, whatever code made them: name that code's commit with ``--commit``) and writes the entry over
-those it found (``seeds_missing`` names the others), for a table written before every bend is done. Writes (merges into) one JSON document: per law the
-per-seed TRS and pin-travel modulus, mean, sample CV; the commit, the command and the date.
+those it found (``seeds_missing`` names the others), for a table written before every bend is done.
+Writes (merges into) one JSON document: per law the per-seed TRS and pin-travel modulus, mean, sample CV;
+the commit, the command and the date.
 """
 
 from __future__ import annotations

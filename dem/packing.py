@@ -16,9 +16,11 @@ follows the loosest of them (docs/validation-dem.md, Where the weak bars break).
 ``"stratified"`` (:func:`_pack_stratified`): the same overlap removal from a start without those voids and
 without a random total area: the radii are one draw per quantile stratum of the same uniform distribution
 (a Latin-hypercube draw, in random order), scaled so that their total area is exactly ``solid_fraction`` of
-the box (a uniform draw of 4,600 radii moves the coarse bar's porosity by +-0.004, and its TRS with it), and
-the centres are one per cell of a grid of about square cells, uniform inside the cell (a jittered grid),
-with the grid's spare cells spread evenly along the rows. Its loosest 1 mm window stays below 30 % porosity.
+the box (a uniform draw moves the coarse bar's porosity over 0.177-0.186 between seeds 0-7, and its TRS with
+it), and the centres are one per cell of a grid of about square cells, uniform inside the cell (a jittered
+grid), with the grid's spare cells spread evenly along the rows. On the coarse bar's seeds 0-7 its loosest
+tension-side 1 mm window reads 0.24-0.30 porosity (bench/dem_packing_voids.py, method ``library``); the bar's
+TRS still scatters by about 16 % between packings (docs/validation-dem.md, Packing generators and bond laws).
 
 No forces are involved, so either result is a pure function of its arguments. Measured porosity and
 coordination numbers: :func:`packing_stats` (each record's ``extra["model"]``).
@@ -213,7 +215,8 @@ def _pack_stratified(width_m, height_m, mean_radius_m, radius_ratio, seed, solid
                          (cy + rng.uniform(0.0, 1.0, n)) * (height_m / ny)))
     iters, worst = _relax(x, r, width_m, height_m, 2.0 * float(r.max()), max_iter, OVERLAP_TOL * r_min)
     if worst >= OVERLAP_TOL * r_min:
-        raise ValueError(f"packing did not converge: largest overlap {worst / r_min:.3g} r_min after {iters} iterations")
+        raise ValueError(f"packing did not converge: largest overlap {worst / r_min:.3g} r_min "
+                         f"after {iters} iterations")
     return Packing(x=x, r=r, width=width_m, height=height_m, seed=seed, iterations=int(iters), max_overlap=float(worst))
 
 
