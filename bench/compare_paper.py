@@ -16,11 +16,19 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 from cases import atomic_write_text
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished children (a local cluster's workers, once closed)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def one_pass(args, label: str) -> dict:
@@ -30,24 +38,29 @@ def one_pass(args, label: str) -> dict:
 
     store = Store.at(args.out)
     before = [e for e in store.entries() if e.finished]
-    t = {}
-    t0 = time.perf_counter()
+    t, cpu = {}, {}
+    t0, c0 = time.perf_counter(), _cpu_s()
     plan = expand(args.names, layout_seeds=args.layout_seeds, packings=args.packings)
     t["expand_s"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), _cpu_s()
+    cpu["expand_s"] = c1 - c0
     from compare.series import render_layout
 
     items = run_plan(plan, tuple(args.solver), store, resolution=args.resolution, workers=args.workers,
                      progress=not args.quiet, vtk=(render_layout(plan),), compute=not args.stored_only)
     t["runs_s"] = time.perf_counter() - t1
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), _cpu_s()
+    cpu["runs_s"] = c2 - c1     # the local cluster's workers included (closed by then)
     res = aggregate(plan, tuple(args.solver), items, args.resolution)
     t["aggregate_s"] = time.perf_counter() - t2
-    t3 = time.perf_counter()
+    t3, c3 = time.perf_counter(), _cpu_s()
+    cpu["aggregate_s"] = c3 - c2
     res.wall_s = time.perf_counter() - t0
     write_report(res, args.out)
     t["report_s"] = time.perf_counter() - t3
     t["total_s"] = time.perf_counter() - t0
+    cpu["report_s"] = _cpu_s() - c3
+    cpu["total_s"] = _cpu_s() - c0
     per_solver = {}
     for s in args.solver:
         done = [it for it in items if it.solver == s and it.status == "done"]
@@ -57,8 +70,30 @@ def one_pass(args, label: str) -> dict:
                          "reused": sum(1 for it in items if it.solver == s and it.status == "reused"),
                          "failed": sum(1 for it in items if it.solver == s and it.status == "failed"),
                          "run_wall_sum_s": sum(r.wall_s or 0.0 for r in recs),
+                         "run_cpu_sum_s": sum(it.cpu_s or 0.0 for it in done),
+                         "run_cpu_median_s": (sorted(it.cpu_s or 0.0 for it in done)[len(done) // 2]
+                                              if done else None),
                          "run_wall_median_s": sorted(r.wall_s or 0.0 for r in recs)[len(recs) // 2] if recs else None}
-    return {"pass": label, "store_finished_before": len(before), "stages": t, "solvers": per_solver}
+    return {"pass": label, "store_finished_before": len(before), "stages": t, "cpu_s": cpu,
+            "load_avg_at_end": os.getloadavg(), "solvers": per_solver}
+
+
+def cli_pass(args) -> dict:
+    """The user's rerun: ``python -m compare.cli compare ...`` in a fresh process (imports, layout generation,
+    store look-ups and the report included), timed from outside."""
+    cmd = [sys.executable, "-m", "compare.cli", "compare", *args.names, "--resolution", args.resolution,
+           "--layout-seeds", str(args.layout_seeds), "--packings", str(args.packings), "--workers", str(args.workers),
+           "--out", args.out, "--quiet"] + [f"--solver={s}" for s in args.solver]
+    if args.stored_only:
+        cmd.append("--stored-only")
+    k0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
+    wall = time.perf_counter() - t0
+    k1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return {"pass": "cli, full store", "command": " ".join(cmd[1:]), "rc": proc.returncode, "wall_s": wall,
+            "cpu_s": (k1.ru_utime + k1.ru_stime) - (k0.ru_utime + k0.ru_stime), "load_avg_at_end": os.getloadavg(),
+            "runs_line": next((ln for ln in proc.stdout.splitlines() if ln.startswith("runs:")), None)}
 
 
 def main(argv=None) -> int:
@@ -80,6 +115,7 @@ def main(argv=None) -> int:
     passes = [one_pass(args, "as found")]
     if not args.no_rerun:
         passes.append(one_pass(args, "full store"))
+        cli = cli_pass(args)
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                                 cwd=Path(__file__).parent).stdout.strip()
@@ -89,14 +125,20 @@ def main(argv=None) -> int:
            "layout_seeds": args.layout_seeds, "packings": args.packings, "workers": args.workers,
            "cpus": os.cpu_count(), "load_avg_at_end": os.getloadavg(), "python": platform.python_version(),
            "commit": commit, "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "passes": passes,
+           "cli_rerun": None if args.no_rerun else cli,
            "targets": {"empty_store_s": 1800, "full_store_s": 30}}
     for p in passes:
         st = p["stages"]
-        print(f"{p['pass']:12s} (store held {p['store_finished_before']} finished runs): " +
-              ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
+        print(f"{p['pass']:12s} (store held {p['store_finished_before']} finished runs): wall " +
+              ", ".join(f"{k} {v:.1f}" for k, v in st.items()) + "; CPU " +
+              ", ".join(f"{k} {v:.1f}" for k, v in p["cpu_s"].items()))
         for s, v in p["solvers"].items():
-            print(f"  {s}: {v['computed']} computed ({v['run_wall_sum_s']:.0f} s summed), {v['reused']} reused, "
+            print(f"  {s}: {v['computed']} computed ({v['run_wall_sum_s']:.0f} s wall, {v['run_cpu_sum_s']:.0f} CPU-s "
+                  f"summed), {v['reused']} reused, "
                   f"{v['failed']} failed, {v['missing']} not run")
+    if not args.no_rerun:
+        print(f"cli rerun with the full store: wall {cli['wall_s']:.1f} s, CPU {cli['cpu_s']:.1f} s, rc {cli['rc']}; "
+              f"{cli['runs_line']}")
     atomic_write_text(args.json, json.dumps(row, indent=1))
     print(f"wrote {args.json}")
     return 0

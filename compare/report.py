@@ -27,7 +27,7 @@ import numpy as np
 from cases import atomic_write_bytes, atomic_write_text
 
 from .agreement import dtrs_slope_per_mm, kendall_tau
-from .series import PAPER_SERIES, SeriesResult, interval_dict, layout_of, render_layout
+from .series import PAPER_SERIES, RANDOM_SERIES_SEEDS, SeriesResult, interval_dict, layout_of, render_layout
 from .verdicts import CLAIMS, EFFECT_MARGIN_PCT, from_series, paper_inconsistencies, verdict_dict, verdicts
 
 #: the one command that regenerates docs/results.md (named in that file)
@@ -351,20 +351,30 @@ def summary_table(agr: dict) -> str:
     return "\n".join(lines)
 
 
+def _md_cell(text: str) -> str:
+    """Text for a markdown table cell: its ``|`` escaped (the HTML page escapes the rest)."""
+    return text.replace("|", "\\|")
+
+
+def _solver_label(s: str) -> str:
+    return "paper (PFC2D as printed)" if s == "paper" else s
+
+
 def _md_tables(agr: dict) -> list[str]:
     sv = agr["solvers"]
-    out = ["| case | series | grains | L_total mm | " + " | ".join(f"{s} TRS MPa | {s} D_TRS %" for s in sv)
-           + " | PFC2D D_TRS % | lab D_TRS % | K dem/fem | crack apart mm | Jaccard |",
-           "|---|---|---|---|" + "---|---|" * len(sv) + "---|---|---|---|---|"]
+    both = "dem" in sv and "fem" in sv    # the DEM/FEM agreement columns need both solvers
+    out = ["| case | series | grains | L_total mm | layouts | " + " | ".join(f"{s} TRS MPa | {s} D_TRS %" for s in sv)
+           + " | PFC2D D_TRS % | lab D_TRS % |" + (" K dem/fem | crack apart mm | Jaccard |" if both else ""),
+           "|---|---|---|---|---|" + "---|---|" * len(sv) + "---|---|" + ("---|---|---|" if both else "")]
     for name, c in agr["cases"].items():
         cells = []
         for s in sv:
             cells += [_iv_text(c["solvers"][s]["trs_mpa"]), _iv_text(c["solvers"][s]["dtrs_pct"])]
         out.append(f"| {name} | {', '.join(c['series']) or '-'} | {c['count']} | {c['l_total_mm']:.0f} | "
-                   + " | ".join(cells)
-                   + f" | {_f(c['paper'].get('pfc2d_d_trs_pct'))} | {_f(c['paper'].get('lab_d_trs_pct'))} | "
-                     f"{_f(c['stiffness_ratio'], '.2f')} | {_f(c['crack_path_mean_mm'], '.2f')} | "
-                     f"{_f(c['debonded_jaccard'], '.2f')} |")
+                   f"{len(c['members'])} | " + " | ".join(cells)
+                   + f" | {_f(c['paper'].get('pfc2d_d_trs_pct'))} | {_f(c['paper'].get('lab_d_trs_pct'))} |"
+                   + (f" {_f(c['stiffness_ratio'], '.2f')} | {_f(c['crack_path_mean_mm'], '.2f')} | "
+                      f"{_f(c['debonded_jaccard'], '.2f')} |" if both else ""))
     out += ["", "Matrix bar (sigma0): " + "; ".join(f"{s} {_iv_text(iv)} MPa" for s, iv in agr["matrix"].items()), ""]
     out += ["| series | " + " | ".join(f"{s} slope %/mm (se)" for s in sv) + " | Kendall tau |",
             "|---|" + "---|" * len(sv) + "---|"]
@@ -376,8 +386,8 @@ def _md_tables(agr: dict) -> list[str]:
         out.append(f"| {ser} | " + " | ".join(sl) + f" | {taus} |")
     out += ["", "| claim | solver | verdict | numbers |", "|---|---|---|---|"]
     for v in agr["verdicts"]:
-        out.append(f"| {v['claim']}. {v['claim_text']} | {v['solver']} | **{v['verdict']}** | "
-                   f"{html.escape(v['reason'])}" + (f"; D3/D4: {v['reading']}" if v.get("reading") else "") + " |")
+        out.append(f"| {v['claim']}. {v['claim_text']} | {_solver_label(v['solver'])} | **{v['verdict']}** | "
+                   + _md_cell(v["reason"] + (f"; D3/D4: {v['reading']}" if v.get("reading") else "")) + " |")
     return out
 
 
@@ -406,8 +416,24 @@ def _md_closing(agr: dict, links: dict[str, str]) -> list[str]:
         lines.append(f"- **{i['id']}**: {i['about']}" + "".join(
             f"; reading *{k}* ({r_['says']}): " + " / ".join(r_["where"]) for k, r_ in i["readings"].items()))
     lines += ["", "## Figures", ""]
-    lines += [f"![{k}]({link})" for k, link in links.items()]
+    for k, link in links.items():
+        lines += [f"{figure_caption(k)}", "", f"![{k}]({link})", ""]
     return lines
+
+
+def figure_caption(key: str) -> str:
+    """One line under a figure's name: what it shows (the keys of :func:`make_figures`)."""
+    kind, _, what = key.partition("_")
+    if key == "dtrs_vs_ltotal":
+        return ("D_TRS against L_total per solver with 95 % intervals (open marks: one layout, spread not "
+                "measured), the paper's PFC2D values where it prints them (Tables 5-7) and the lab's (Table 5).")
+    if kind == "force":
+        return f"Force against loading-pin travel, series {what}: each case's own layout (FEM solid, DEM dashed)."
+    if kind == "cracks":
+        return f"Crack paths over each case's own layout, series {what}."
+    if kind == "damage":
+        return f"The {what.upper()}'s damage field at the frame nearest its peak force, the Table 5 segment."
+    return key
 
 
 def _inline_md(text: str) -> str:
@@ -421,7 +447,7 @@ def report_html(agr: dict, figs: dict[str, Path]) -> str:
     in_table = False
     for line in report_md(agr, {}, Path(".")).splitlines():
         if line.startswith("|"):
-            cells = [c.strip() for c in line.strip("|").split("|")]
+            cells = [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
             if all(set(c) <= set("-") for c in cells):
                 continue
             if not in_table:
@@ -495,12 +521,21 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
              f"    {command}",
              "", "Made by the solvers' code of hash " + ", ".join(f"{s} `{h}`" for s, h in agr["code_hash"].items())
              + " (compare.store.code_hash; a change of the solver's sources changes it and the command recomputes).",
-             "", f"Resolution {agr['resolution']}; solvers {', '.join(agr['solvers'])}; {agr['layout_seeds']} layout "
-             f"seeds per random case" + (f"; DEM packings {agr['packings']}" if "dem" in agr["solvers"] else "")
+             "", "## What this file holds", "",
+             f"Resolution {agr['resolution']}; solvers {', '.join(agr['solvers'])}; {agr['layout_seeds']} layout "
+             f"seeds per random case (the random series: {RANDOM_SERIES_SEEDS} or more)"
+             + (f"; DEM packings {agr['packings']}" if "dem" in agr["solvers"] else "")
              + f". {r['done'] + r['reused']} runs finished, "
              f"{r['failed']} failed, {r.get('missing', 0)} not run. Cases with a D_TRS: "
              + ", ".join(f"{s} {n} of {len(agr['cases'])}" for s, n in ran.items()) + ".", ""]
-    lines += ["## Not run yet", ""]
+    if missing:
+        lines.append(f"- **The {' and the '.join(m.upper() for m in missing)} did not run for this file** (made "
+                     f"with `--solver {' --solver '.join(agr['solvers'])}`): every verdict below is the "
+                     f"{' and the '.join(s.upper() for s in agr['solvers'])}'s alone, and the DEM/FEM agreement "
+                     "(stiffness ratio, crack "
+                     "paths, debonded-grain Jaccard) is not measured. The DEM's series wait on its packing spread "
+                     "(docs/validation-dem.md): one packing is one draw, and the spread between packings is still "
+                     "larger than the D_TRS differences the claims turn on.")
     if agr.get("missing"):
         per = {}
         for m in agr["missing"]:
@@ -510,12 +545,19 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
             lines.append(f"- {s_}: {len(lays)} of the plan's runs are not in the store yet (this file was written "
                          f"with --stored-only), so the cases they belong to rest on fewer layouts (each "
                          f"interval's n in agreement.json): " + ", ".join(lays) + ".")
-    if missing:
-        lines.append(f"- {', '.join(missing)}: no run in this report; its verdicts and the DEM/FEM agreement "
-                     "(stiffness ratio, crack paths, Jaccard) are missing.")
+    if agr["failures"]:
+        lines.append("- failed runs (listed, never filled in): " + "; ".join(
+            f"{f['solver']} {f['layout']} seed {f['seed']}: {f['error']}" for f in agr["failures"]) + ".")
     if agr["resolution"] == "coarse":
-        lines.append("- resolution default: not run.")
-    lines.append("- the FEM's size trend against its nonlocal averaging length (issue 17, point 2): not varied here.")
+        lines.append("- Resolution default: not in this file (coarse only).")
+    lines += ["- The paper prints PFC2D D_TRS only in Tables 5-7 (the Table 5 segment, S1-S4, D1-D4: the PFC2D "
+              "column); for the concentration, size and rows series it plots them (Figs. 7, 8, 12) and states a "
+              "direction, which claims 1, 2 and 5 test. The lab's D_TRS is the Table 5 segment's alone.",
+              f"- D_TRS: {agr['dtrs_definition']}.",
+              f"- L_total: {agr['l_total_definition']}; the paper's 77 / 154 / 231 / 308 mm (Sec. 4.1) are N pi d.",
+              "- Whether the FEM's size trend follows the grains or its nonlocal averaging length: "
+              "docs/validation-fem.md, section \"The size trend against the nonlocal length\" "
+              "(bench/fem_nonlocal_size.py)."]
     lines += ["", "## Verdicts, solver by solver", ""]
     by_claim = {}
     for v in agr["verdicts"]:
@@ -526,9 +568,11 @@ def write_results_md(agr: dict, figs: dict[str, Path], path: str | Path, out: st
         real = {s: g for s, g in got.items() if g != "not run"}
         agree = "" if len(real) < 2 else " (the solvers agree)" if len(set(real.values())) == 1 else \
             " (the solvers differ)"
-        lines.append(f"- Claim {k}, {CLAIMS[k]}: " + "; ".join(f"{s} **{g}**" for s, g in got.items()) + agree
-                     + "".join(f"; {s}: {vs[s]['reason']}" + (f" [D3/D4: {vs[s]['reading']}]" if vs[s].get('reading')
-                                                            else "") for s in vs))
+        lines.append(f"- **Claim {k}**, {CLAIMS[k]}: " + "; ".join(f"{s} **{g}**" for s, g in got.items()) + agree
+                     + "".join(f"; {_solver_label(s)} {vs[s]['verdict'] if s not in got else ''}: {vs[s]['reason']}"
+                               .replace("  :", ":").replace(" :", ":")
+                               + (f" [D3/D4 reading: {vs[s]['reading']}]" if vs[s].get('reading') else "")
+                               for s in vs))
     both = [c for c in agr["cases"].values() if c["stiffness_ratio"] is not None]
     if both:
         import statistics

@@ -213,19 +213,21 @@ class RunItem:
     folder: str | None = None
     wall_s: float | None = None
     error: str | None = None
+    cpu_s: float | None = None   # CPU seconds of the worker process over the run (all its threads)
 
 
 def _task(store_root, solver, member, test, resolution, seed, params, force, vtk):
     from .store import Store
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         rec, reused, folder = Store(store_root).run(member, solver, test=test, resolution=resolution, seed=seed,
                                                     params=params, force=force, progress=False, vtk=vtk)
     except Exception as exc:  # a failed run must not stop the series; its message is kept
         return RunItem(solver, member, seed, "failed", wall_s=time.perf_counter() - t0,
-                       error=f"{type(exc).__name__}: {exc}")
-    return RunItem(solver, member, seed, "reused" if reused else "done", str(folder), time.perf_counter() - t0)
+                       error=f"{type(exc).__name__}: {exc}", cpu_s=time.process_time() - c0)
+    return RunItem(solver, member, seed, "reused" if reused else "done", str(folder), time.perf_counter() - t0,
+                   cpu_s=time.process_time() - c0)
 
 
 def run_plan(plan: Plan, solvers: tuple[str, ...], store, resolution: str = "coarse", params: dict | None = None,

@@ -138,19 +138,22 @@ def trend_verdict(claim: int, cases: list[CaseData], solver: str, xattr: str, si
     fit = slope_interval(xs, ys)
     if fit is None:
         return Verdict(claim, solver, "not run" if not ys else "undecided",
-                       f"{len(ys)} values over {len(set(xs))} distinct {xattr}: a slope with an interval needs "
+                       f"values: {len(ys)}, over {len(set(xs))} distinct {xattr}; a slope with an interval needs "
                        f"three values and two distinct {xattr}", {"n": len(ys)})
     nums = {f"slope_pct_per_{unit}": fit["slope"], "stderr": fit["stderr"], "ci95": [fit["lo"], fit["hi"]],
             "n": fit["n"], "cases": [c.name for c in cases]}
     side = "rises" if sign > 0 else "falls"
+    needs = f"the paper's claim: slope {'>' if sign > 0 else '<'} 0"
     if sign * fit["lo"] > 0 and sign * fit["hi"] > 0:
         return Verdict(claim, solver, "supported", f"D_TRS {side} with {xattr}: slope {fit['slope']:+.3g} %/{unit}, "
-                       f"95 % interval [{fit['lo']:+.3g}, {fit['hi']:+.3g}] excludes 0", nums)
+                       f"95 % interval [{fit['lo']:+.3g}, {fit['hi']:+.3g}] excludes 0 ({fit['n']} values)", nums)
     if sign * fit["lo"] < 0 and sign * fit["hi"] < 0:
         return Verdict(claim, solver, "contradicted", f"D_TRS {'falls' if sign > 0 else 'rises'} with {xattr}: slope "
-                       f"{fit['slope']:+.3g} %/{unit}, 95 % interval [{fit['lo']:+.3g}, {fit['hi']:+.3g}]", nums)
+                       f"{fit['slope']:+.3g} %/{unit}, 95 % interval [{fit['lo']:+.3g}, {fit['hi']:+.3g}] ({needs}; "
+                       f"{fit['n']} values)", nums)
     return Verdict(claim, solver, "undecided", f"slope {fit['slope']:+.3g} %/{unit}, 95 % interval "
-                   f"[{fit['lo']:+.3g}, {fit['hi']:+.3g}] contains 0: the spread is larger than the trend", nums)
+                   f"[{fit['lo']:+.3g}, {fit['hi']:+.3g}] contains 0 ({needs}; {fit['n']} values): the spread is "
+                   f"larger than the trend", nums)
 
 
 def difference(a: CaseData, b: CaseData, solver: str) -> dict:
@@ -163,6 +166,11 @@ def difference(a: CaseData, b: CaseData, solver: str) -> dict:
         return {"a": a.name, "b": b.name, "diff": d, "half": None, "called": None}
     h = float(np.hypot(ia.half, ib.half))
     return {"a": a.name, "b": b.name, "diff": d, "half": h, "called": bool(abs(d) > h)}
+
+
+def _spread_text(half: float) -> str:
+    """A combined half-width in words; 0 is two fixed layouts run by a deterministic solver (nothing drawn)."""
+    return f"{half:.1f} %" if half > 0 else "none: fixed layouts, deterministic runs"
 
 
 def _pairs(cases, solver):
@@ -187,7 +195,7 @@ def null_verdict(claim: int, cases: list[CaseData], solver: str, margin: float =
     if called:
         worst = max(called, key=lambda p: abs(p["diff"]))
         return Verdict(claim, solver, "contradicted", f"{worst['a']} - {worst['b']} = {worst['diff']:+.1f} % exceeds "
-                       f"its combined 95 % spread {worst['half']:.1f} %", nums)
+                       f"its combined 95 % spread ({_spread_text(worst['half'])})", nums)
     if any(p["called"] is None for p in pairs):
         return Verdict(claim, solver, "undecided", "a case's spread is not measured (one run): no difference can "
                        "be called either way", nums)
@@ -210,7 +218,7 @@ def strong_effect_verdict(claim: int, cases: list[CaseData], solver: str, margin
     if strong:
         top = max(strong, key=lambda p: abs(p["diff"]))
         return Verdict(claim, solver, "supported", f"{top['a']} - {top['b']} = {top['diff']:+.1f} % beyond its spread "
-                       f"{top['half']:.1f} % and at least {margin:g} %", nums)
+                       f"({_spread_text(top['half'])}) and at least {margin:g} %", nums)
     known = [p for p in pairs if p["half"] is not None]
     if len(known) == len(pairs) and all(abs(p["diff"]) + p["half"] < margin for p in pairs):
         return Verdict(claim, solver, "contradicted", f"every difference with its spread stays under {margin:g} %",

@@ -82,3 +82,20 @@ def test_run_case_reuses_only_a_matching_record(tmp_path):
     assert finished_record(tmp_path, get_layout("conc-50"), "dem", "bend", "coarse", 0, h) is None
     again, reused = run_case("conc-25", "dem", out_dir=tmp_path)
     assert reused and again == rec
+
+
+def test_sweep_on_a_named_scheduler_runs_there_resumes_and_leaves_it_running(tmp_path):
+    """--scheduler ADDRESS: the jobs run on that cluster (its workers, not a local cluster of ours), a rerun
+    on it reuses what finished, and the user's cluster is left running (only our client is closed)."""
+    from dask.distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        items = sweep(["conc-25", "conc-50"], ["fem"], tmp_path, scheduler=cluster.scheduler_address,
+                      run=light_run, progress=False)
+        assert [it.status for it in items] == ["done", "done"]
+        assert "task" in cluster.scheduler.task_prefixes   # the jobs (compare.sweep._task) went through it
+        with Client(cluster.scheduler_address) as client:   # and it is still up with its worker
+            assert len(client.scheduler_info()["workers"]) == 1
+        again = sweep(["conc-25", "conc-50"], ["fem"], tmp_path, scheduler=cluster.scheduler_address,
+                      run=light_run, progress=False)
+        assert [it.status for it in again] == ["reused", "reused"]
