@@ -82,8 +82,8 @@ def cli_pass(args) -> dict:
     """The user's rerun: ``python -m compare.cli compare ...`` in a fresh process (imports, layout generation,
     store look-ups and the report included), timed from outside."""
     cmd = [sys.executable, "-m", "compare.cli", "compare", *args.names, "--resolution", args.resolution,
-           "--layout-seeds", str(args.layout_seeds), "--packings", str(args.packings), "--workers", str(args.workers),
-           "--out", args.out, "--quiet"] + [f"--solver={s}" for s in args.solver]
+           "--layout-seeds", str(args.layout_seeds), "--workers", str(args.workers), "--out", args.out, "--quiet"]
+    cmd += [f"--solver={s}" for s in args.solver] + (["--packings", str(args.packings)] if "dem" in args.solver else [])
     if args.stored_only:
         cmd.append("--stored-only")
     k0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -91,9 +91,33 @@ def cli_pass(args) -> dict:
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
     wall = time.perf_counter() - t0
     k1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        print(proc.stderr[-2000:], file=sys.stderr)
     return {"pass": "cli, full store", "command": " ".join(cmd[1:]), "rc": proc.returncode, "wall_s": wall,
             "cpu_s": (k1.ru_utime + k1.ru_stime) - (k0.ru_utime + k0.ru_stime), "load_avg_at_end": os.getloadavg(),
             "runs_line": next((ln for ln in proc.stdout.splitlines() if ln.startswith("runs:")), None)}
+
+
+def estimate_level(args) -> dict:
+    """One case at ``args.estimate_level`` through the store, in this process on one thread (its CPU seconds
+    are this process's), beside the same case at coarse; the plan's cost at that level is estimated as the
+    coarse plan's summed run CPU seconds times the case's CPU ratio between the levels."""
+    from compare.store import Store
+
+    store = Store.at(args.out)
+    out = {"case": args.estimate_case, "level": args.estimate_level}
+    for level in ("coarse", args.estimate_level):
+        t0, c0 = time.perf_counter(), time.process_time()
+        # coarse recomputed (force) so that both CPU times are measured here, not read from a record's wall
+        rec, reused, _ = store.run(args.estimate_case, "fem", test="bend", resolution=level, seed=0,
+                                   force=level == "coarse", progress=False, vtk=False)
+        out[level] = {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "reused": reused,
+                      "trs_mpa": rec.trs_mpa, "record_wall_s": rec.wall_s,
+                      "triangles": (rec.extra or {}).get("mesh", {}).get("triangles"),
+                      "interface_elements": (rec.extra or {}).get("mesh", {}).get("interface_elements"),
+                      "steps": (rec.extra or {}).get("steps")}
+    out["load_avg_at_end"] = os.getloadavg()
+    return out
 
 
 def main(argv=None) -> int:
@@ -110,8 +134,33 @@ def main(argv=None) -> int:
                     help="run nothing: time the passes over what the store holds (the rerun path of a partial store)")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", default=str(Path(__file__).with_suffix(".json")))
+    ap.add_argument("--estimate-case", default=None,
+                    help="instead of the passes: run this case with the FEM at coarse and at --estimate-level "
+                         "(through the store, one thread) and add the level's estimated plan cost to --json")
+    ap.add_argument("--estimate-level", default="default")
     args = ap.parse_args(argv)
     args.solver = args.solver or ["dem", "fem"]
+    if args.estimate_case:
+        doc = json.loads(Path(args.json).read_text()) if Path(args.json).is_file() else {}
+        est = estimate_level(args)
+        coarse_cpu = None
+        for p in doc.get("passes", []):
+            if p["pass"] == "as found" and "fem" in p["solvers"] and p["solvers"]["fem"]["computed"]:
+                coarse_cpu = p["solvers"]["fem"]["run_cpu_sum_s"], p["solvers"]["fem"]["computed"]
+        if est[args.estimate_level]["reused"]:
+            raise SystemExit(f"{args.estimate_case} at {args.estimate_level} came from the store: no CPU time "
+                             "measured; use a store without it")
+        ratio = est[args.estimate_level]["cpu_s"] / est["coarse"]["cpu_s"]
+        est["cpu_ratio"] = ratio
+        if coarse_cpu:
+            total, n = coarse_cpu
+            est["plan_estimate"] = {"coarse_fem_runs": n, "coarse_run_cpu_sum_s": total,
+                                    f"{args.estimate_level}_run_cpu_sum_s": total * ratio,
+                                    "one_core_hours": total * ratio / 3600, "two_core_hours": total * ratio / 7200}
+        doc[f"estimate_{args.estimate_level}"] = est
+        atomic_write_text(args.json, json.dumps(doc, indent=1))
+        print(json.dumps(est, indent=1))
+        return 0
     passes = [one_pass(args, "as found")]
     if not args.no_rerun:
         passes.append(one_pass(args, "full store"))

@@ -12,8 +12,8 @@ matrix bar, so a length that moves the bar's strength is seen in TRS, and D_TRS 
     PYTHONPATH=$PWD python bench/fem_nonlocal_size.py --out out/nonlocal --store out/paper/store
 
 Resumable: every run goes through the result store (compare/store.py); a rerun computes only what is missing
-(``--stored-only`` computes nothing). Prints a table and writes JSON (``--json``, default
-bench/fem_nonlocal_size.json).
+(``--stored-only`` computes nothing). Prints a table, writes JSON (``--json``, default
+bench/fem_nonlocal_size.json) and prints the markdown table of docs/validation-fem.md.
 """
 
 from __future__ import annotations
@@ -132,8 +132,38 @@ def main(argv=None) -> int:
         print(f"{r['nonlocal_length_mm']:6.3f} {_f(r['sigma0_mpa'], '.0f'):>7s} "
               + " ".join(f"{c:>22s}" for c in cells) + f"  {sl}  {r['claim2_verdict']}")
     atomic_write_text(args.json, json.dumps(doc, indent=1))
-    print(f"wrote {args.json}")
+    print(f"wrote {args.json}\n")
+    print(markdown_table(doc))
     return 0
+
+
+def markdown_table(doc: dict) -> str:
+    """The table docs/validation-fem.md prints: per length sigma0, each size's D_TRS (mean [95 %], layouts)
+    with the layouts' values, the slope against size and the claim-2 verdict."""
+    rows = doc["lengths"]
+    names = list(rows[0]["cases"])
+    head = ("| l (mm) | sigma0 MPa | " + " | ".join(f"{n} D_TRS % (layouts)" for n in names)
+            + " | slope %/um [95 %] | claim 2 | elastic-only elements (matrix bar; per size) |")
+    out = [head, "|" + "---|" * (4 + len(names) + 1)]
+    for r in rows:
+        cells = []
+        for n in names:
+            c = r["cases"][n]
+            d = c["dtrs_pct"]
+            vals = " / ".join(_f(v) for v in c["dtrs_per_layout_pct"])
+            if d is None:
+                cells.append("-")
+            elif d["lo"] is None:
+                cells.append(f"{d['mean']:.1f} ({vals})")
+            else:
+                cells.append(f"{d['mean']:.1f} [{d['lo']:.1f}, {d['hi']:.1f}] ({vals})")
+        s = r["slope"]
+        sl = (f"{s['slope_pct_per_um']:+.4f} [{s['ci95'][0]:+.4f}, {s['ci95'][1]:+.4f}], n {s['n']}"
+              if "slope_pct_per_um" in s else "-")
+        eo = "; ".join("/".join(str(e) for e in r["cases"][n]["elastic_only_elements_per_layout"]) for n in names)
+        out.append(f"| {r['nonlocal_length_mm']:g} | {_f(r['sigma0_mpa'])} | " + " | ".join(cells)
+                   + f" | {sl} | {r['claim2_verdict']} | {r['matrix_elastic_only_elements']}; {eo} |")
+    return "\n".join(out)
 
 
 def _f(v, spec=".1f"):

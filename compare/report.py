@@ -360,6 +360,13 @@ def _solver_label(s: str) -> str:
     return "paper (PFC2D as printed)" if s == "paper" else s
 
 
+def _layouts_run(c: dict) -> str:
+    """'n of m': the case's layouts with a D_TRS from some solver, of the layouts its plan holds."""
+    done = sum(1 for k in range(len(c["members"]))
+               if any(sc["per_layout"][k]["d_trs_pct"] is not None for sc in c["solvers"].values()))
+    return str(done) if done == len(c["members"]) else f"{done} of {len(c['members'])}"
+
+
 def _md_tables(agr: dict) -> list[str]:
     sv = agr["solvers"]
     both = "dem" in sv and "fem" in sv    # the DEM/FEM agreement columns need both solvers
@@ -371,12 +378,13 @@ def _md_tables(agr: dict) -> list[str]:
         for s in sv:
             cells += [_iv_text(c["solvers"][s]["trs_mpa"]), _iv_text(c["solvers"][s]["dtrs_pct"])]
         out.append(f"| {name} | {', '.join(c['series']) or '-'} | {c['count']} | {c['l_total_mm']:.0f} | "
-                   f"{len(c['members'])} | " + " | ".join(cells)
+                   f"{_layouts_run(c)} | " + " | ".join(cells)
                    + f" | {_f(c['paper'].get('pfc2d_d_trs_pct'))} | {_f(c['paper'].get('lab_d_trs_pct'))} |"
                    + (f" {_f(c['stiffness_ratio'], '.2f')} | {_f(c['crack_path_mean_mm'], '.2f')} | "
                       f"{_f(c['debonded_jaccard'], '.2f')} |" if both else ""))
     out += ["", "Matrix bar (sigma0): " + "; ".join(f"{s} {_iv_text(iv)} MPa" for s, iv in agr["matrix"].items()), ""]
-    out += ["| series | " + " | ".join(f"{s} slope %/mm (se)" for s in sv) + " | Kendall tau |",
+    out += ["| series | " + " | ".join(f"{s} D_TRS slope against L_total, %/mm (se)" for s in sv)
+            + " | Kendall tau (case means) |",
             "|---|" + "---|" * len(sv) + "---|"]
     for ser, e in agr["series"].items():
         sl = [("-" if e["dtrs_slope_per_mm"][s] is None else

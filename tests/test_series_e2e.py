@@ -98,3 +98,20 @@ def test_series_report_files_and_fields(killed_and_rerun, capsys):
     assert len(rows) == 3 and all(e.finished and e.current for e in rows)
     assert main(["store", "ls", "--out", str(out)]) == 0
     assert "3 entries" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_results_md_from_the_store_names_its_command_its_status_and_its_figures(killed_and_rerun, tmp_path):
+    """--results-md: the file names the command that made it, says the DEM did not run and why, gives a verdict
+    line per claim and links figures that exist next to it; --stored-only computes nothing."""
+    out, _, _ = killed_and_rerun
+    md_path = tmp_path / "docs" / "results.md"
+    assert main(ARGS + ["--out", str(out), "--stored-only", "--results-md", str(md_path)]) == 0
+    md = md_path.read_text()
+    assert f"compare {SERIES} --resolution coarse --layout-seeds 2 --solver fem --out {out}" in md
+    assert "The DEM did not run for this file" in md and "packing spread" in md
+    assert all(f"**Claim {k}**" in md for k in range(1, 7))
+    assert "&#x27;" not in md and "K dem/fem" not in md        # plain markdown; no DEM/FEM columns without the DEM
+    links = [ln.split("](")[1].rstrip(")") for ln in md.splitlines() if ln.startswith("![")]
+    assert links and all((md_path.parent / link).is_file() for link in links)
+    assert json.loads((out / "agreement.json").read_text())["runs"]["done"] == 0
