@@ -1,14 +1,19 @@
 """What one coarse FEM bend costs and where: the facts behind the diagnosis's speed (issue 19).
 
-    PYTHONPATH=$PWD python bench/fem_run_cost.py --store DIR [DIR ...] [--profile CASE] [--out bench/fem_run_cost.json]
+    PYTHONPATH=$PWD python bench/fem_run_cost.py --store DIR [DIR ...] [--profile CASE] [--linear-system CASE]
+        [--ab-base ROOT --ab-case CASE] [--out bench/fem_run_cost.json]
 
 From finished coarse FEM bend records in the given stores (``compare.store`` folders; each distinct
 (layout, parameters, curve length) counted once): load steps per run, the share of the steps that come after
 the peak, and, for a run that would stop as soon as the force falls below ``f`` x the running peak instead of
 the shipped 0.5 (``fem.bend.run_bend``'s ``drop_fraction``), the share of the steps it keeps and in how many
-runs its peak (the TRS) would differ from the full run's. ``--profile CASE``: one coarse bend of CASE under
+runs its peak (the TRS) would differ from the full run's. ``--linear-system CASE``: the first Newton system of
+CASE's coarse bend, factorised and solved by PARDISO ten times each with MKL's default two iterative refinement
+steps and without (what ``fem.linsolve`` does), CPU per call and relative residuals. ``--ab-base ROOT``: the
+coarse bend of ``--ab-case`` run by the checkout at ROOT and by this one, alternately, two rounds, each in a
+fresh process at one thread: CPU and wall time, TRS, factorisations. ``--profile CASE``: one coarse bend of CASE under
 cProfile in this process (one thread), its CPU and wall time and the time in PARDISO, in building the model
-and in the Newton loop's assembly. Prints the JSON it writes.
+and in the Newton loop's assembly. Prints its row and appends it to ``--out`` (``runs``).
 """
 
 from __future__ import annotations
@@ -104,24 +109,103 @@ def profile(case: str) -> dict:
                       "solve_step": calls("solve_step", "fem/solve.py")}}
 
 
+def linear_system(case: str, repeat: int = 10) -> dict:
+    import pypardiso
+    import scipy.sparse as sp
+
+    from cases import get_layout
+    from compare.diagnose.runs import solver_params
+    from fem.bend import build_bend_model
+    from fem.linsolve import solver_threads
+
+    model, _ = build_bend_model(get_layout(case), solver_params("fem"), "coarse")
+    _, k, _ = model.evaluate(np.zeros(model.bulk.ndofs), {"load": 1e-3 * get_layout(case).specimen.height_mm})
+    rows = np.repeat(np.arange(k.shape[0]), np.diff(k.indptr))
+    upper = k.indices >= rows
+    mat = sp.csr_matrix((k.data[upper], k.indices[upper], np.concatenate(
+        ([0], np.cumsum(np.bincount(rows[upper], minlength=k.shape[0]))))), shape=k.shape)
+    rhs = np.random.default_rng(0).standard_normal((k.shape[0], 1))
+    out = {"case": case, "ndofs": int(k.shape[0]), "nnz": int(k.nnz)}
+    ps = pypardiso.PyPardisoSolver(mtype=2)
+    with solver_threads():
+        ps.set_phase(11)
+        ps._call_pardiso(mat, rhs)
+        out["nnz_factor"] = int(ps.iparm[17])
+        for label, (i0, i7) in (("mkl_defaults", (0, None)), ("no_refinement", (1, 0))):
+            if i7 is not None:
+                ps.iparm[0], ps.iparm[7] = i0, i7
+            ps.set_phase(22)
+            c0 = time.process_time()
+            for _ in range(repeat):
+                ps._call_pardiso(mat, rhs)
+            fac = (time.process_time() - c0) / repeat
+            ps.set_phase(33)
+            c0 = time.process_time()
+            for _ in range(repeat):
+                x = ps._call_pardiso(mat, rhs)
+            out[label] = {"factorize_cpu_s": fac, "solve_cpu_s": (time.process_time() - c0) / repeat,
+                          "refinement_steps_done": int(ps.iparm[6]),
+                          "relative_residual": float(np.linalg.norm(k @ x - rhs) / np.linalg.norm(rhs))}
+        ps.set_phase(-1)
+        ps._call_pardiso(mat, rhs)
+    return out
+
+
+AB_CHILD = """
+import json, os, time
+from fem.record import run
+c0, t0 = time.process_time(), time.perf_counter()
+r = run({case!r}, progress=False, vtk=False)
+print(json.dumps({{"cpu_s": time.process_time() - c0, "wall_s": time.perf_counter() - t0, "trs_mpa": r.trs_mpa,
+                  "factorizations": r.extra["factorizations"], "step_solves": r.extra["step_solves"],
+                  "load_average": os.getloadavg()[0]}}))
+"""
+
+
+def ab(base: str, case: str, rounds: int = 2) -> dict:
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    out = {"case": case, "base_root": base,
+           "base_commit": subprocess.run(["git", "rev-parse", "HEAD"], cwd=base, capture_output=True,
+                                         text=True).stdout.strip(), "base": [], "this": []}
+    for _ in range(rounds):
+        for label, root in (("base", base), ("this", str(ROOT))):
+            p = subprocess.run([sys.executable, "-c", AB_CHILD.format(case=case)], cwd=root, capture_output=True,
+                               text=True, env=dict(env, PYTHONPATH=root), check=True)
+            out[label].append(json.loads(p.stdout.strip().splitlines()[-1]))
+    return out
+
+
 def main(argv=None):
     from cases import atomic_write_text
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--store", nargs="+", required=True)
     ap.add_argument("--profile")
+    ap.add_argument("--linear-system")
+    ap.add_argument("--ab-base")
+    ap.add_argument("--ab-case", default="random:conc_pct=50,size_um=550,seed=33")
     ap.add_argument("--out", default=str(ROOT / "bench" / "fem_run_cost.json"))
     args = ap.parse_args(argv)
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip())
     row = {"date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), "commit": commit,
+           "worktree_dirty": dirty,
            "stores": args.store, "early_stop": early_stop(stored_runs(args.store)),
            "threads": {v: os.environ.get(v) for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")},
            "load_average_start": os.getloadavg()}
+    if args.linear_system:
+        row["linear_system"] = linear_system(args.linear_system)
+    if args.ab_base:
+        row["ab"] = ab(args.ab_base, args.ab_case)
     if args.profile:
         row["profile"] = profile(args.profile)
     row["load_average_end"] = os.getloadavg()
     print(json.dumps(row, indent=1))
-    atomic_write_text(Path(args.out), json.dumps(row, indent=1))
+    out = Path(args.out)
+    old = json.loads(out.read_text()) if out.is_file() else {"runs": []}
+    old["runs"].append(row)
+    atomic_write_text(out, json.dumps(old, indent=1))
 
 
 if __name__ == "__main__":

@@ -13,7 +13,9 @@ Backends (``solver=``), measured in ``bench/fem_bench.py`` (docs/speed.md):
 - ``pardiso``: MKL PARDISO through pypardiso (wheels: ``pip install dtrs[fast]``),
   as a symmetric positive definite (``mtype = 2``) Cholesky of the upper
   triangle; the symbolic analysis (phase 11) is done once per pattern, each
-  factorisation is numeric only (phase 22).
+  factorisation is numeric only (phase 22), each solve (phase 33) without
+  MKL's default iterative refinement (it tripled a solve and did not lower
+  the residual of these penalty-conditioned systems).
 - ``cholmod``: CHOLMOD supernodal Cholesky (scikit-sparse, built against an apt
   SuiteSparse: ``pip install dtrs[cholmod]``); analysis once per pattern.
 - ``qdldl``: the QDLDL LDL^T factorisation (a small wheel, always installed),
@@ -329,6 +331,12 @@ class Solver:
             mat = sp.csr_matrix((a.data[upper], self._analysis[2], indptr), shape=a.shape)
             with solver_threads():
                 ps._call_pardiso(mat, np.zeros((a.shape[0], 1)))
+            # phase 11 with iparm[0] = 0 wrote MKL's defaults into iparm, among them iparm[7] = 2 iterative
+            # refinement steps per solve; keep those defaults (iparm[0] = 1) but do none (iparm[7] = 0, and no
+            # pivot is perturbed in a Cholesky): on a conc-50 coarse K_ff the two steps tripled a back-solve
+            # (0.039 against 0.016 s of CPU) for a relative residual of 1.30e-7 against 1.57e-7
+            # (bench/fem_run_cost.py --linear-system)
+            ps.iparm[0], ps.iparm[7] = 1, 0
         ps, upper, indices, indptr = self._analysis
         mat = sp.csr_matrix((np.ascontiguousarray(a.data[upper]), indices, indptr), shape=a.shape)
         try:
