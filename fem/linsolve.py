@@ -334,8 +334,8 @@ class Solver:
             # phase 11 with iparm[0] = 0 wrote MKL's defaults into iparm, among them iparm[7] = 2 iterative
             # refinement steps per solve; keep those defaults (iparm[0] = 1) but do none (iparm[7] = 0, and no
             # pivot is perturbed in a Cholesky): on a conc-50 coarse K_ff the two steps tripled a back-solve
-            # (0.039 against 0.016 s of CPU) for a relative residual of 1.30e-7 against 1.57e-7
-            # (bench/fem_run_cost.py --linear-system)
+            # (0.040 against 0.014 s of CPU) for a relative residual of 1.30e-8 against 1.62e-8
+            # (bench/fem_run_cost.py --linear-system, bench/fem_run_cost.json)
             ps.iparm[0], ps.iparm[7] = 1, 0
         ps, upper, indices, indptr = self._analysis
         mat = sp.csr_matrix((np.ascontiguousarray(a.data[upper]), indices, indptr), shape=a.shape)
