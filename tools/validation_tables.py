@@ -84,13 +84,13 @@ def elastic_ratio() -> str:
     d = json.loads(path.read_text())
     if "variants" not in d:
         return ""
-    rule = {"default": "whole length at the boundary modulus", "series": "halves in series (`series_stiffness` 1)"}
+    rule = {"default": "whole length at the boundary modulus", "series": "halves in series, `series_stiffness` 1"}
     rows = [f"| {v} ({rule.get(v, v)}) | {len(d['per_seed'])} | {s['ratio_mean']:.4f} +- "
             f"{s['ratio_standard_error'] or 0:.4f} | {d['bonded_fem_reference_ratio']:.4f} | "
             f"{100 * s['miss_vs_reference']:+.1f} % |" for v, s in d["variants"].items()]
-    head = [f"### DEM elastic stiffening by the grains (`bench/dem_elastic_ratio.py`, commit {d.get('commit', '?')}, "
-            f"{d['date_utc'][:10]})", "",
-            f"`{d['case']}` over the matrix bar, {d['level']}, every bond unbreakable, the same packing for both, "
+    head = ["### DEM elastic stiffening by the grains", "",
+            f"`bench/dem_elastic_ratio.py` (`bench/dem_elastic_ratio.json`, commit {d.get('commit', '?')}, "
+            f"{d['date_utc'][:10]}): `{d['case']}` over the matrix bar, {d['level']}, every bond unbreakable, the same packing for both, "
             f"{d['window']}; reference: the perfectly bonded P2 FEM of the same layout (gauge). Target: within 5 % "
             "on the packing mean.", "",
             "| boundary stiffness | packings | ratio, mean +- s.e. | bonded FEM reference | miss |",
