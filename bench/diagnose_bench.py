@@ -41,7 +41,7 @@ CASES = (
 
 
 def main(argv=None):
-    from cases import atomic_write_text
+    from benchjson import append_run
     from cases.measured import load_measured
     from compare.diagnose.pipeline import diagnose
     from compare.diagnose.report import write
@@ -87,10 +87,7 @@ def main(argv=None):
            "load_average_start": load0, "load_average_end": os.getloadavg(),
            "machine": {"cpus": os.cpu_count(), "python": platform.python_version()}}
     print(json.dumps(row, indent=1))
-    out = Path(args.out)
-    old = json.loads(out.read_text()) if out.is_file() else {"runs": []}
-    old["runs"].append(row)
-    atomic_write_text(out, json.dumps(old, indent=1))
+    append_run(args.out, row)
 
 
 if __name__ == "__main__":

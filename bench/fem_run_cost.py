@@ -176,7 +176,7 @@ def ab(base: str, case: str, rounds: int = 2) -> dict:
 
 
 def main(argv=None):
-    from cases import atomic_write_text
+    from benchjson import append_run
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--store", nargs="+", required=True)
@@ -202,10 +202,7 @@ def main(argv=None):
         row["profile"] = profile(args.profile)
     row["load_average_end"] = os.getloadavg()
     print(json.dumps(row, indent=1))
-    out = Path(args.out)
-    old = json.loads(out.read_text()) if out.is_file() else {"runs": []}
-    old["runs"].append(row)
-    atomic_write_text(out, json.dumps(old, indent=1))
+    append_run(args.out, row)
 
 
 if __name__ == "__main__":
