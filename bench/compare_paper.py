@@ -188,6 +188,10 @@ def main(argv=None) -> int:
     if not args.no_rerun:
         print(f"cli rerun with the full store: wall {cli['wall_s']:.1f} s, CPU {cli['cpu_s']:.1f} s, rc {cli['rc']}; "
               f"{cli['runs_line']}")
+    prev = Path(args.json)
+    if prev.is_file():
+        # the default-level estimates (--estimate-case) are kept beside the new passes
+        row.update({k: v for k, v in json.loads(prev.read_text()).items() if k.startswith("estimate_")})
     atomic_write_text(args.json, json.dumps(row, indent=1))
     print(f"wrote {args.json}")
     return 0
