@@ -113,8 +113,31 @@ def diagnose() -> list[str]:
          "CPU (s)", "load average start / end", "target (s)"], rows)
 
 
+def compare_paper() -> list[str]:
+    path = ROOT / "bench" / "compare_paper.json"
+    if not path.is_file() or "passes" not in json.loads(path.read_text()):
+        return []
+    d = load("compare_paper.json")
+    rows = []
+    for p in d["passes"]:
+        comp = sum(v["computed"] for v in p["solvers"].values())
+        reused = sum(v["reused"] for v in p["solvers"].values())
+        rows.append([p["pass"], p["store_finished_before"], comp, reused, f"{p['stages']['total_s']:.1f}",
+                     f"{p['cpu_s']['total_s']:.1f}"])
+    if d.get("cli_rerun"):
+        c = d["cli_rerun"]
+        rows.append(["full store, `dtrs compare` in a fresh process", "-", "-", "-", f"{c['wall_s']:.1f}",
+                     f"{c['cpu_s']:.1f}"])
+    return [f"**`dtrs compare paper`** (`bench/compare_paper.py`, `bench/compare_paper.json`, {d['utc']}, commit "
+            f"{(d.get('commit') or '?')[:7]}; {d['resolution']}, solvers {', '.join(d['solvers'])}, "
+            f"{d['layout_seeds']} layout seeds, {d['workers']} workers, {d['cpus']} cores; targets: "
+            f"{d['targets']['empty_store_s'] / 60:.0f} min from an empty store, {d['targets']['full_store_s']} s "
+            "with a full one):", ""] + table(
+        ["pass", "finished runs in the store before", "computed", "reused", "wall (s)", "CPU (s)"], rows)
+
+
 def tables() -> str:
-    parts = [p for p in (dem_bend(), dem_step(), dem_ab(), fem_bend(), mesh(), diagnose()) if p]
+    parts = [p for p in (dem_bend(), dem_step(), dem_ab(), fem_bend(), mesh(), compare_paper(), diagnose()) if p]
     return "\n\n".join("\n".join(p) for p in parts)
 
 
