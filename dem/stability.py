@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from .bonds import C_EC, C_KNKS, C_LAM, C_PBKNKS, C_SER, K_KN, K_KNB, bond_constants
+from .bonds import C_EC, C_KNKS, C_LAM, C_PBKNKS, C_SER, K_KN, K_KNB, bond_constants, series_modulus
 
 
 def _pair_rows(x, r, i, j, kn, ks, kr):
@@ -86,12 +86,10 @@ def contact_springs(r, pfam, ci, cj, table):
     ra, rb = r[ci], r[cj]
     fam = table[np.where(pfam[ci] == pfam[cj], pfam[ci], 2)]
     ec = fam[:, C_EC]
-    mixed = (pfam[ci] != pfam[cj]) & (fam[:, C_SER] != 0.0)
-    if mixed.any():
-        # dem.bonds.series_modulus, on arrays
-        rm = np.where(pfam[ci] == 0, ra, rb)
-        rd = np.where(pfam[ci] == 0, rb, ra)
-        ec = np.where(mixed, (ra + rb) / (rm / ec + rd / table[1, C_EC]), ec)
+    if np.any(fam[:, C_SER] != 0.0):
+        # the kernels' own rule, pair by pair (once per run: this builds the timestep's stiffness matrix)
+        ec = np.array([series_modulus(e, table[1, C_EC], sr, a, b, fa, fb)
+                       for e, sr, a, b, fa, fb in zip(ec, fam[:, C_SER], ra, rb, pfam[ci], pfam[cj])])
     kn = ec * 2.0 * np.minimum(ra, rb) / (ra + rb)
     return kn, kn / fam[:, C_KNKS], np.zeros_like(kn)
 
